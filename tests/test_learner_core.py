@@ -359,6 +359,23 @@ def test_a_delta_within_the_tolerance_is_neither_reward_nor_penalty():
     assert net.c[j] == 1 and net.d[j] == pytest.approx(0.4)
 
 
+def test_not_improved_counts_every_use_that_is_no_reward_but_narrows_only_on_a_penalty():
+    cfg = dataclasses.replace(HAND, delta_tolerance=0.3, c_counts="not_improved")
+    learner = Learner(cfg, np.random.default_rng(0))
+    net = learner.net
+    j = net.new_module(0, -2.0)
+    net.add_exemplar(situation(), j)
+    learner.start_trial()
+    learner.observe(open_obs())
+    learner.observe(open_obs(), Feedback(-0.2))  # delta = -0.2: no improvement, no real disappointment
+    assert (net.c[j], net.d[j]) == (1, 0.5)
+
+
+def test_a_misspelt_choice_in_the_config_is_refused():
+    with pytest.raises(ValueError, match="c_counts"):
+        dataclasses.replace(HAND, c_counts="penalties")
+
+
 def test_d_never_goes_below_k_d():
     learner = Learner(dataclasses.replace(HAND, k_d=0.35), np.random.default_rng(0))
     net = learner.net

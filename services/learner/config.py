@@ -124,6 +124,12 @@ class LearnerConfig:
     #: (clearance measured by noisy rangers) is neither, so c_j counts real disappointments only and
     #: a module that keeps doing what the backward update measured stops exploring.
     delta_tolerance: float = 0.3
+    #: [ours] what increments c_j (IV.B: "how many times this module has been used without improving
+    #: the robot's performance"): "penalty" -- only delta < -delta_tolerance; "not_improved" -- every
+    #: learning step that is not a reward, so a route that repeats what the backward update measured
+    #: widens its search (sigma ~ c_j) until something better turns up. Measured worse (docs/learner.md):
+    #: the noise lengthens every trial's path more than the search shortens the route.
+    c_counts: str = "penalty"
     #: [ours] the threshold of "performing rather badly" (VI.C): delta < k_z. Negative, as the paper
     #: says; about one or two ordinary steps' cost, so that a misclassified situation (an aliased place
     #: whose best move differs) is split off into a new module at its first bad step. Below
@@ -159,6 +165,12 @@ class LearnerConfig:
     checkpoint_every_steps: int = 50  # checkpoint during a trial every N steps (and at each trial end)
 
     reflex: ReflexConfig = field(default_factory=ReflexConfig)
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("self_transition", ("skip", "learn")), ("field_shape", ("biweight", "linear")),
+                              ("c_counts", ("penalty", "not_improved"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"LearnerConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
 
     @property
     def direction_step_deg(self) -> float:

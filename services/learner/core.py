@@ -398,9 +398,11 @@ class Learner:
                 net.d[j] = min(net.d[j] + cfg.d_delta, cfg.d_max)
                 net.c[j] = 0
                 self._move_pa(j, p)
-            elif delta < -cfg.delta_tolerance:  # (iv) penalty
-                net.c[j] += 1
-                if net.d[j] > cfg.k_d:
+            else:  # (iv) penalty: c_j counts the uses that did not improve (config.c_counts)
+                penalty = delta < -cfg.delta_tolerance
+                if penalty or cfg.c_counts == "not_improved":
+                    net.c[j] += 1
+                if penalty and net.d[j] > cfg.k_d:
                     net.d[j] = max(net.d[j] - cfg.d_delta, cfg.k_d)
         else:  # VI.C performing rather badly: the situation needs another module
             result.opportunity = "rather_badly"
