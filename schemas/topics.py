@@ -41,6 +41,8 @@ LEARNER_EVENT = Topic("learner/event", m.LearnerEvent, doc="learner -> experimen
 
 RESET = Topic("body/reset", m.ResetRequest, m.ResetReply, doc="query: reset the body for a trial")
 INFO = Topic("body/info", m.Empty, m.WorldInfo, doc="query: body and sensor description")
+TRUTH_POSE = Topic("sim/pose", m.Empty, m.GroundTruth,
+                   doc="query, simulator only: the true pose now (metrics, tests; never sensing or learner)")
 SNAPSHOT = Topic("learner/snapshot", m.Empty, m.LearnerSnapshot, doc="query: the learned network")
 
 
@@ -53,4 +55,4 @@ def alive_key(robot: str, service: str) -> str:
 
 
 TOPICS: tuple[Topic, ...] = (SCAN, CMD, VERDICT, STEP, TRUTH, SITUATION, ACTION, REINFORCEMENT, TRIAL,
-                             SAFETY_STATE, LEARNER_EVENT, RESET, INFO, SNAPSHOT)
+                             SAFETY_STATE, LEARNER_EVENT, RESET, INFO, TRUTH_POSE, SNAPSHOT)

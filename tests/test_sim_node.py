@@ -148,6 +148,8 @@ def test_lockstep_protocol_reset_step_rejections_retract_and_missed_verdict(rig)
     assert _wait(lambda: all(tester.status().get(k) == v for k, v in expected.items()))
     assert tester.since(mark) == []
     assert node.body.true_pose == (moved_to.x, moved_to.y, moved_to.theta_deg)
+    (now,) = tester.bus.query(T.TRUTH_POSE, Empty(header=Header(robot=ROBOT, trial=1, step=1)))
+    assert now.pose == moved_to and now.header.step == 1  # the ground-truth query (sim only)
 
     # stop_retract at sub-step 2: the body stops and backs up.
     tester.policy = lambda s: SafetyVerdict(header=s.header, substep=s.substep, retract_m=0.1, reason="test",

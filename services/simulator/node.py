@@ -7,6 +7,7 @@ Contract (keys under ``teseo/<robot>/``):
                                refused (ok=False) for a trial older than the last reset, or for that
                                trial once it has moved: a replayed reset never moves the robot back
 ``body/info``       queryable  Empty -> WorldInfo (simulated=True)
+``sim/pose``        queryable  Empty -> GroundTruth: the true pose now (sim only, never sensing or learner)
 ``body/cmd``        consumes   MotorCommand(t, n): executed only if t is the reset trial, n the step
                                of the last settled scan, not executed before, and no motion runs
 ``body/verdict``    consumes   SafetyVerdict(t, n, k): answers sub-step scan k
@@ -89,6 +90,7 @@ class SimulatorNode(Node):
     def setup(self) -> None:
         self.bus.queryable(T.RESET, self._on_reset)
         self.bus.queryable(T.INFO, self._on_info)
+        self.bus.queryable(T.TRUTH_POSE, self._on_truth_pose)
         self.bus.subscribe(T.TRIAL, self._on_trial)
         self.bus.subscribe(T.CMD, self._on_cmd_arrival, serial=False)
         self.bus.subscribe(T.VERDICT, self._verdicts.put, serial=False)
@@ -123,6 +125,10 @@ class SimulatorNode(Node):
         self.trial = trial
         self.bus.call_soon(self._publish_reset, trial, reading)  # after the reply has gone
         return ResetReply(header=self.header(trial, 0), ok=True)
+
+    def _on_truth_pose(self, req: Empty) -> GroundTruth:
+        """Where the body really is (sim only): the pose of the last settled scan, or mid-motion."""
+        return self._truth(self.active_trial or 0, self.expected_step, 0.0, False)
 
     def _publish_reset(self, trial: int, reading: Reading) -> None:
         self.bus.put(T.TRUTH, self._truth(trial, 0, 0.0, False))
