@@ -208,7 +208,7 @@ def cmd_service(args: argparse.Namespace) -> int:
             try:
                 node = build_service(args.name, bus, options)
                 node.start()
-            except UnknownServiceError as exc:
+            except (UnknownServiceError, ValueError, FileNotFoundError) as exc:  # e.g. a bad world file
                 bus.close()
                 log.error("%s", exc)
                 return 2
@@ -413,7 +413,11 @@ def _simulator_cli(function: str, *args) -> int:
     except ModuleNotFoundError as exc:
         print(f"teseo: the simulator's command line is not available ({exc})", file=sys.stderr)
         return 2
-    result = getattr(simulator_cli, function)(*args)
+    try:
+        result = getattr(simulator_cli, function)(*args)
+    except (ValueError, FileNotFoundError) as exc:  # a bad world file or argument: say which, no traceback
+        print(f"teseo: {exc}", file=sys.stderr)
+        return 2
     if isinstance(result, int) and not isinstance(result, bool):
         return result
     if result is not None:

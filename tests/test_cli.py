@@ -268,3 +268,17 @@ def test_service_whose_module_is_missing_exits_2_with_a_clear_message(router_end
     assert result.returncode == 2
     assert "module no_such_bridge is not available" in result.stderr
     assert "[body]" in result.stderr  # logs carry the service name
+
+
+BAD_WORLD = '{"name": "bad", "walls": [{"a": [0, 0], "b": [1, 0], "thickness": -1}]}'
+
+
+def test_a_bad_world_file_is_one_line_naming_the_field_not_a_traceback(tmp_path, router_endpoint, subprocess_env):
+    bad = tmp_path / "bad.json"
+    bad.write_text(BAD_WORLD)
+    for argv in (["oracle", "--world", str(bad)],
+                 ["service", "simulator", "--robot", "r1", "--world", str(bad), "--connect", router_endpoint]):
+        result = subprocess.run([sys.executable, "-m", "teseo", *argv], env=subprocess_env, cwd=ROOT,
+                                capture_output=True, text=True, timeout=60, check=False)
+        assert result.returncode == 2, (argv, result.stderr)
+        assert "walls[0].thickness" in result.stderr and "Traceback" not in result.stderr
