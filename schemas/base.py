@@ -8,9 +8,9 @@ pydantic error names the offending field (``ValidationError.errors()[i]["loc"]``
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
 
 #: Bumped whenever a message changes incompatibly; receivers reject any other value.
 SCHEMA_VERSION = 1
@@ -42,7 +42,8 @@ class Header(StrictModel):
     used for latency and recording only, never for logic.
     """
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    #: a strict int equal to SCHEMA_VERSION (a Literal[1] would let True and 1.0 through: they equal 1)
+    schema_version: Annotated[StrictInt, Field(ge=SCHEMA_VERSION, le=SCHEMA_VERSION)] = SCHEMA_VERSION
     robot: Annotated[str, Field(pattern=ROBOT_ID_PATTERN)]
     trial: Count
     step: Count

@@ -28,7 +28,7 @@ from pydantic.fields import FieldInfo
 
 import schemas.messages
 from runtime.codec import DecodeError, decode, encode
-from schemas import SCHEMA_VERSION, StrictModel
+from schemas import SCHEMA_VERSION, Header, StrictModel
 
 #: Every message that travels alone (it has a header); nested models are covered through them.
 MESSAGES = sorted((cls for _, cls in inspect.getmembers(schemas.messages, inspect.isclass)
@@ -347,6 +347,12 @@ def test_unknown_schema_version_is_rejected(model, data, version):
     obj = data.draw(instances(model)).model_dump()
     obj["header"]["schema_version"] = version
     assert_rejected_at(model, obj, ("header", "schema_version"))
+
+
+@pytest.mark.parametrize("version", [True, 1.0, "1"])
+def test_a_schema_version_that_only_equals_1_is_rejected(version):
+    obj = {"robot": "r1", "trial": 0, "step": 0, "schema_version": version}
+    assert_rejected_at(Header, obj, ("schema_version",))
 
 
 @pytest.mark.parametrize("model", MESSAGES, ids=lambda m: m.__name__)
