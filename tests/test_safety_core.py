@@ -84,3 +84,16 @@ def test_lost_learner_blocks_commands():
     assert state.state == "learner_lost"
     [drop] = core.on_action(Action(header=h(1, 0), direction_deg=0.0, source="reflex"))
     assert drop.kind == "learner_lost"
+
+
+def test_a_motion_in_progress_stops_without_retracting_when_the_learner_is_lost():
+    core = started_core()
+    core.on_action(Action(header=h(1, 0), direction_deg=0.0, source="reflex"))
+    assert core.verdict(substep(1, 0, 1)).verdict == "continue"
+    core.on_alive("learner", False)
+    v = core.verdict(substep(1, 0, 2))
+    assert (v.verdict, v.retract_m, v.reason) == ("stop_retract", 0.0, "learner_lost")
+    kept = SafetyCore(SafetyConfig(stop_when_learner_lost=False))  # the old behaviour, on request
+    kept.on_alive("learner", True)
+    kept.on_alive("learner", False)
+    assert kept.verdict(substep(1, 0, 2)).verdict == "continue"

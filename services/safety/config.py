@@ -31,6 +31,9 @@ class SafetyConfig:
     learner_service: str = "learner"
     #: Fail-safe at start-up: forward nothing until the learner's liveliness token has been seen.
     require_learner: bool = True
+    #: A motion in progress when the learner's token goes is stopped at the next sub-step (no retraction):
+    #: the robot does not go on moving on a decision nobody is there to follow up.
+    stop_when_learner_lost: bool = True
 
     def __post_init__(self) -> None:
         if self.safety_distance_m < 0 or self.retract_m < 0 or not 0 <= self.front_half_angle_deg <= 180:

@@ -79,10 +79,14 @@ class SafetyCore:
 
     # -- the emergency routine -------------------------------------------------------
     def verdict(self, scan: Scan) -> SafetyVerdict | None:
-        """The verdict for a sub-step scan (None for settled scans). Stateless: safe from any thread."""
+        """The verdict for a sub-step scan (None for settled scans). Reads only the learner-alive flag: safe from
+        any thread."""
         if scan.phase != "substep":
             return None
-        return self.routine.verdict(scan, self.header(scan.header.trial, scan.header.step))
+        verdict = self.routine.verdict(scan, self.header(scan.header.trial, scan.header.step))
+        if verdict.verdict == "continue" and self.config.stop_when_learner_lost and not self.failsafe.learner_alive:
+            return verdict.model_copy(update={"verdict": "stop_retract", "retract_m": 0.0, "reason": "learner_lost"})
+        return verdict
 
     def on_verdict(self, scan: Scan, verdict: SafetyVerdict) -> list[Out]:
         """Book-keeping after a verdict was sent: outside-motion count, ``stopped`` state."""
