@@ -28,10 +28,11 @@ from services.options import ServiceOptions
 from teseo.attach import Deployment, run_attached
 from teseo.trial_runner import RunnerConfig
 from tests.helpers import wait_until
+from tests.test_faults import write_hall
 
 pytestmark = pytest.mark.slow  # ~20 s: selected out with -m "not slow", but part of the full suite (CI)
 
-TRIALS, MAX_STEPS = 2, 30
+TRIALS, MAX_STEPS = 2, 80  # in tests/test_faults.py's hall the goal is about 33 steps straight ahead
 
 
 class Timeline:
@@ -65,7 +66,7 @@ def test_a_run_over_an_unreliable_link_completes_waits_safely_in_outages_and_res
         certs = make_certs(tmp_path / "certs")
     except CertsUnavailable as exc:
         pytest.skip(str(exc))
-    options = ServiceOptions(robot="r1", world="office_corridor", seed=2)
+    options = ServiceOptions(robot="r1", world=write_hall(tmp_path), seed=2)
     tls_port, tcp_port = free_port(), free_port()
     link = LinkEmulator("127.0.0.1:0", ("127.0.0.1", tls_port), latency_s=0.05, jitter_s=0.02,
                         outage_every_s=15.0, outage_s=2.0, lifetime_s=300.0, seed=1)
@@ -96,8 +97,8 @@ def test_a_run_over_an_unreliable_link_completes_waits_safely_in_outages_and_res
 
     # The run completed and learned.
     assert [r["trial"] for r in records] == [1, 2]
-    assert all(r["reason"] in ("goal", "step_limit") for r in records), records
-    assert records[-1]["exemplars"] > 0 and records[-1]["modules"] > 0
+    assert [r["reason"] for r in records] == ["goal", "goal"], records
+    assert 0 < records[0]["modules"] <= records[1]["modules"], records  # the network kept what it learned
 
     # At least one whole outage fell inside the run...
     steps = timeline.times(T.STEP)
