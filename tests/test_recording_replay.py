@@ -14,6 +14,8 @@ from runtime.bus import Bus
 from runtime.session import isolated_config, load_config
 from schemas import topics as T
 from services.evaluator.node import build as build_evaluator
+from services.learner.node import build as build_learner
+from services.safety.node import build as build_safety
 from services.options import ServiceOptions
 from services.sensing.node import build as build_sensing
 from teseo.experiment import ExperimentConfig, run
@@ -56,9 +58,9 @@ def lone(router_endpoint):
     """Start one service alone on its own session; yields a function (name, build) -> started node."""
     opened = []
 
-    def start(name, builder):
+    def start(name, builder, options=None):
         session = zenoh.open(load_config("local", connect=[router_endpoint]))
-        node = builder(Bus(session, R, name), ServiceOptions())
+        node = builder(Bus(session, R, name), options or ServiceOptions())
         node.start()
         opened.append((node, session))
         return node
@@ -103,6 +105,40 @@ def test_replay_of_trial_steps_and_situations_makes_a_lone_evaluator_give_the_re
     assert wait_until(lambda: len(got) >= len(expected), timeout=10), dict(evaluator.bus.rejected)
     assert [_values(m) for m in got] == expected
     assert dict(evaluator.bus.rejected) == {}
+    tester.close()
+
+
+def test_replay_of_trial_scans_actions_steps_and_situations_makes_a_lone_safety_give_the_recorded_commands(
+        recording, lone, client_session):
+    safety = lone("safety", build_safety)
+    token = client_session.liveliness().declare_token(f"teseo/{R}/alive/learner")  # the learner's, as recorded
+    tester = Bus(client_session, R, "tester")
+    commands: list = []
+    verdicts: list = []
+    tester.subscribe(T.CMD, commands.append)
+    tester.subscribe(T.VERDICT, verdicts.append)
+    expected = _recorded(recording, T.CMD), _recorded(recording, T.VERDICT)
+    assert all(expected)
+    assert wait_for_services(client_session, R, ["safety"], timeout=10) == []
+    assert wait_until(lambda: safety.core.failsafe.learner_alive, timeout=10)
+    replay(client_session, recording, topics=["trial", "situation", "action", "body/scan", "body/step"], speed=0)
+    assert wait_until(lambda: (len(commands), len(verdicts)) >= tuple(map(len, expected)), timeout=10)
+    assert ([_values(m) for m in commands], [_values(m) for m in verdicts]) == expected
+    token.undeclare()
+    tester.close()
+
+
+def test_replay_of_trial_situations_and_reinforcements_makes_a_lone_learner_choose_the_recorded_actions(
+        recording, lone, client_session):
+    learner = lone("learner", build_learner, ServiceOptions(seed=5))  # the recorded run's seed
+    tester, got = _collect(client_session, T.ACTION)
+    expected = _recorded(recording, T.ACTION)
+    assert len(expected) >= 10  # 2 trials of 6 steps
+    assert wait_for_services(client_session, R, ["learner"], timeout=10) == []
+    replay(client_session, recording, topics=["trial", "situation", "reinforcement"], speed=0)
+    assert wait_until(lambda: len(got) >= len(expected), timeout=10), dict(learner.bus.rejected)
+    assert [_values(m) for m in got] == expected
+    assert dict(learner.bus.rejected) == {}
     tester.close()
 
 
