@@ -103,6 +103,9 @@ def main() -> None:
           f"/{len(first)} seeds (paper: ~13 m = 1.34x of our oracle)")
     print(f"trial {last}: median {statistics.median(at_last):.2f}x; <= 1.15x with no collision in trials 8-10 "
           f"in {good}/{len(results)} seeds (paper: ~10 m = 1.03x)")
+    within = sum(r["ratio"] <= 1.1 for rows in results for r in rows)
+    print(f"trials with a path <= 1.1x the oracle ({1.1 * oracle:.2f} m, bench/deep_rl.py's default bar): "
+          f"{within}/{total}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump([r for rows in results for r in rows], f, indent=1)
