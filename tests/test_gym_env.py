@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -131,3 +133,12 @@ def test_info_counts_collisions_and_emergency_stops_of_the_episode(env):
     assert info["collisions"] == collisions and info["emergency_stops"] == stops
     assert stops > 0  # the wall is met: the emergency routine stops the body
     assert math.isfinite(info["path_length_m"])
+
+
+def test_the_installed_package_registers_the_env_from_any_folder(tmp_path, subprocess_env):
+    """``import teseo`` as installed (not the checkout on sys.path) registers the ids: the pip install works."""
+    code = "import gymnasium, teseo; env = gymnasium.make('teseo/OfficeCorridor-v0'); env.reset(seed=0); env.close()"
+    env = {k: v for k, v in subprocess_env.items() if k != "PYTHONPATH"}
+    result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                            timeout=60, check=False)
+    assert result.returncode == 0, result.stderr
