@@ -12,7 +12,7 @@ import zenoh
 from runtime.bus import Bus
 from runtime.codec import decode
 from runtime.session import load_config
-from schemas import Empty, Header, MotorCommand, Point2D, ResetRequest, SafetyVerdict, Scan, StepReport
+from schemas import Empty, Header, MotorCommand, Point2D, Pose2D, ResetRequest, SafetyVerdict, Scan, StepReport
 from schemas import topics as T
 from services.options import ServiceOptions
 from services.simulator.node import build
@@ -85,8 +85,9 @@ class Harness:
         self.bus.put(T.CMD, MotorCommand(header=Header(robot=ROBOT, trial=trial, step=step), heading_deg=heading,
                                          distance_m=0.254))
 
-    def reset(self, trial: int, seed: int = 4):
-        request = ResetRequest(header=Header(robot=ROBOT, trial=trial, step=0), goal=Point2D(x=8.6, y=4.9), seed=seed)
+    def reset(self, trial: int, seed: int = 4, pose: Pose2D | None = None):
+        request = ResetRequest(header=Header(robot=ROBOT, trial=trial, step=0), goal=Point2D(x=8.6, y=4.9), seed=seed,
+                               pose=pose)
         (reply,) = self.bus.query(T.RESET, request)
         return reply
 
@@ -175,6 +176,18 @@ def test_lockstep_protocol_reset_step_rejections_retract_and_missed_verdict(rig)
     rejected = tester.status()
     assert rejected.get("body/verdict:missed") == 1
     assert rejected.get("body/cmd:while_moving", 0) + rejected.get("body/cmd:duplicate", 0) >= 2
+
+
+@pytest.mark.parametrize("rig", ["lockstep"], indirect=True)
+def test_reset_to_a_given_pose_puts_the_body_and_its_odometry_there(rig):
+    tester, node = rig
+    pose = Pose2D(x=2.0, y=1.5, theta_deg=30.0)
+    assert tester.reset(1, pose=pose).ok
+    (truth, settled) = [m for _, m in tester.wait_settled(1, 0, 0)]
+    assert truth.pose.x == pytest.approx(2.0) and truth.pose.y == pytest.approx(1.5)
+    assert (settled.odom.x, settled.odom.y) == pytest.approx((2.0, 1.5))
+    (now,) = tester.bus.query(T.TRUTH_POSE, Empty(header=Header(robot=ROBOT, trial=1, step=0)))
+    assert now.pose == truth.pose
 
 
 @pytest.mark.parametrize("rig", ["realtime"], indirect=True)
