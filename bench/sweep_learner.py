@@ -27,12 +27,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import learning_results  # noqa: E402  (bench/ is not a package)
-import numpy as np  # noqa: E402
+import learning_results
+import numpy as np
 
-from services.learner.config import LearnerConfig  # noqa: E402
-from services.simulator.oracle import oracle_length_m  # noqa: E402
-from services.simulator.world import load_world  # noqa: E402
+from services.learner.config import LearnerConfig
+from services.simulator.oracle import oracle_length_m
+from services.simulator.world import load_world
 
 #: the sweep: constant -> values tried (the default is always among them)
 SWEEP: dict[str, list] = {

@@ -494,7 +494,7 @@ def two_modules(cfg: LearnerConfig, seed: int = 0, pa_j: int = 0, b_j: float = -
 
 def test_without_exploration_the_action_is_the_mean_and_as_leaves_the_weights():
     cfg = dataclasses.replace(HAND, sigma_floor=0.0, sigma_per_count=0.3)
-    learner, net, x, x_next, j, i = two_modules(cfg)
+    learner, net, x, x_next, j, _i = two_modules(cfg)
     net._w[0] = 0.2
     learner.start_trial()
     d = learner.observe(Observation(x, 5.0, 0.0)).decision  # c_j = 0: sigma = 0
@@ -507,7 +507,7 @@ def test_without_exploration_the_action_is_the_mean_and_as_leaves_the_weights():
 
 def test_skip_learns_once_per_stay_with_its_whole_cost_but_never_skips_a_collision():
     cfg = dataclasses.replace(HAND, self_transition="skip")
-    learner, net, x, x_next, j, i = two_modules(cfg)
+    learner, net, x, x_next, j, _i = two_modules(cfg)
     learner.start_trial()
     learner.observe(Observation(x, 5.0, 0.0))
     stay = learner.observe(Observation(x, 4.9, 0.0), Feedback(-0.3))  # still in j
@@ -522,7 +522,7 @@ def test_skip_learns_once_per_stay_with_its_whole_cost_but_never_skips_a_collisi
 
 def test_a_stay_keeps_its_entry_pa_and_noise_draw_and_learns_from_them():
     cfg = dataclasses.replace(HAND, self_transition="skip", explore_per_visit=True)
-    learner, net, x, x_next, j, i = two_modules(cfg, seed=3, pa_j=2, b_i=-1.6)
+    learner, net, x, x_next, j, _i = two_modules(cfg, seed=3, pa_j=2, b_i=-1.6)
     net.c[j] = 1  # not divisible by 3: pa_j; sigma > 0
     learner.start_trial()
     first = learner.observe(Observation(x, 5.0, 0.0)).decision

@@ -16,7 +16,7 @@ def robot():
 
 
 def test_a_free_step_toward_the_goal_moves_10_inches_and_costs_a_little(robot):
-    control, truth, situation = robot.start_trial(0, max_steps=10, seed=1)
+    _control, truth, situation = robot.start_trial(0, max_steps=10, seed=1)
     assert situation.header.step == 0 and truth.path_m == 0.0
     assert situation.goal_distance_m == pytest.approx(8.83, abs=0.05)
     result = robot.step(0.0)

@@ -15,8 +15,8 @@ from runtime.session import isolated_config, load_config
 from schemas import topics as T
 from services.evaluator.node import build as build_evaluator
 from services.learner.node import build as build_learner
-from services.safety.node import build as build_safety
 from services.options import ServiceOptions
+from services.safety.node import build as build_safety
 from services.sensing.node import build as build_sensing
 from teseo.experiment import ExperimentConfig, run
 from teseo.recording import (

@@ -12,7 +12,17 @@ import zenoh
 from runtime.bus import Bus
 from runtime.codec import decode
 from runtime.session import load_config
-from schemas import Empty, Header, MotorCommand, Point2D, Pose2D, ResetRequest, SafetyVerdict, Scan, StepReport
+from schemas import (
+    Empty,
+    Header,
+    MotorCommand,
+    Point2D,
+    Pose2D,
+    ResetRequest,
+    SafetyVerdict,
+    Scan,
+    StepReport,
+)
 from schemas import topics as T
 from services.options import ServiceOptions
 from services.simulator.node import build
@@ -180,7 +190,7 @@ def test_lockstep_protocol_reset_step_rejections_retract_and_missed_verdict(rig)
 
 @pytest.mark.parametrize("rig", ["lockstep"], indirect=True)
 def test_reset_to_a_given_pose_puts_the_body_and_its_odometry_there(rig):
-    tester, node = rig
+    tester, _node = rig
     pose = Pose2D(x=2.0, y=1.5, theta_deg=30.0)
     assert tester.reset(1, pose=pose).ok
     (truth, settled) = [m for _, m in tester.wait_settled(1, 0, 0)]

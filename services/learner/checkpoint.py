@@ -54,7 +54,7 @@ def dumps(state: dict) -> bytes:
 def loads(payload: bytes) -> dict:
     try:
         doc = msgpack.unpackb(payload, object_hook=_unpack, raw=False, strict_map_key=False)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 -- msgpack raises many kinds for garbage
         raise CheckpointError(f"not a checkpoint: {exc}") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CheckpointError("not a teseo learner checkpoint")
