@@ -13,6 +13,7 @@ from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
 from services.learner.network import Network
 from services.learner.reflexes import (
+    angular_distance,
     bump_blocked,
     choose_reflex,
     corridor_free,
@@ -27,7 +28,8 @@ CFG = LearnerConfig()  # the defaults
 HAND = dataclasses.replace(CFG, metric_cap=1.0, goal_weight=1.0, metric_scale=1.0, self_transition="learn",
                            inherit_b=False, sigma_floor=0.05, sigma_per_count=0.1, sigma_max=0.5, k_d=0.2,
                            k_z=-1.0, backward_eta=None, d_max=1.5, delta_tolerance=0.0, as_step_max=0.5,
-                           neighbour_scale=1.0)
+                           neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False,
+                           reflex=dataclasses.replace(CFG.reflex, remember_bumps=False))
 
 
 def situation(ranges_m: float | np.ndarray = 5.0, goal_units: np.ndarray | None = None) -> np.ndarray:
@@ -403,6 +405,44 @@ def test_rather_badly_leaves_a_free_exemplar_that_hands_the_next_visit_to_the_re
     assert net.n_free == 0 and net.owner[free] >= 0  # e_n was given to a module (V.A)
 
 
+def test_a_collision_is_rather_badly_even_when_b_i_makes_delta_look_good():
+    cfg = dataclasses.replace(HAND, collision_is_bad=True)
+    learner, net, x, x_next, j, _i = two_modules(cfg, b_j=-9.0, b_i=-1.0)  # an aliased j: delta = -3 + 8 > 0
+    learner.start_trial()
+    learner.observe(Observation(x, 5.0, 0.0))
+    out = learner.observe(Observation(x_next, 4.8, 0.0), Feedback(-3.0, collision=True))
+    assert out.learning.delta > 0 and out.learning.opportunity == "rather_badly"
+    assert net.b[j] == -9.0 and net.d[j] < cfg.d_init + 1e-12 and net.n_free == 1  # no TD, no reward
+
+
+def test_a_remembered_bump_keeps_reflexes_and_network_off_that_direction_in_later_trials():
+    reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
+    cfg = dataclasses.replace(HAND, collision_is_bad=True, reflex=reflex)
+    learner, net, x, x_next, j, _i = two_modules(cfg)  # j's pa: straight at the goal (index 0)
+    learner.start_trial()
+    assert round(learner.observe(Observation(x, 5.0, 0.0)).decision.direction_deg / 22.5) == 0
+    learner.observe(Observation(x_next, 5.0, 0.0), Feedback(-3.0, collision=True))  # the step hit something
+    assert list(net.bumps_near(x)) == [0] and net.bumps_near(situation(0.3)).size == 0
+    learner.end_trial()
+    learner.start_trial()  # a later trial, the same situation: j would go straight again; the reflexes act
+    d = learner.observe(Observation(x, 5.0, 0.0)).decision
+    assert d.source == "reflex" and angular_distance(round(d.direction_deg / 22.5), 0.0) > 22.5
+    state = learner.state()
+    again = Learner(cfg)
+    again.load_state(state)
+    assert list(again.net.bumps_near(x)) == [0]  # and with the checkpoint
+
+
+def test_a_network_action_along_a_remembered_bump_is_handed_to_the_reflexes():
+    reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
+    cfg = dataclasses.replace(HAND, reflex=reflex)
+    learner, net, x, _x_next, j, _i = two_modules(cfg)
+    net.add_free_exemplar(x + 0.01, float(net.d[j]), bump=0)  # a bump of an earlier trial, beside j's exemplar
+    learner.start_trial()
+    out = learner.observe(Observation(x, 5.0, 0.0))  # j classifies x and would go straight (pa 0)
+    assert out.decision.source == "reflex" and out.grew and round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
+
+
 def test_goal_reached_updates_b_along_the_path_backwards():
     learner = Learner(HAND, np.random.default_rng(0))
     net = learner.net
@@ -441,6 +481,18 @@ def test_the_metric_caps_each_component_and_weighs_the_goal_code():
     goal = x.copy()
     goal[32:34] += [0.1, -0.1]  # the goal code moves by 0.1 on two units
     assert net.distances(goal)[0] == pytest.approx(2.0 * np.sqrt(0.02) / 0.6)
+
+
+def test_the_metric_weighs_the_infrared_up():
+    cfg = dataclasses.replace(HAND, metric_cap=0.3, ir_weight=4.0, metric_scale=0.8)
+    net = Network(40, cfg)
+    net.add_exemplar(situation(), net.new_module(0, -1.0))
+    near = situation()
+    near[3] -= 0.1  # an infrared sees something: 4 times what a sonar component moving as much counts
+    far = situation()
+    far[19] -= 0.1
+    assert net.distances(near)[0] == pytest.approx(4.0 * 0.1 / 0.8)
+    assert net.distances(far)[0] == pytest.approx(0.1 / 0.8)
 
 
 def test_b_f_charges_the_part_of_the_goal_line_a_perceived_obstacle_blocks():

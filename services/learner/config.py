@@ -60,6 +60,11 @@ class ReflexConfig:
     bump_memory_steps: int = 6
     bump_radius_m: float = 0.3
     bump_halfwidth_deg: float = 30.0
+    #: [ours] a step that collided leaves its free exemplar (VI.C) with the direction that collided: in
+    #: any later trial, wherever that exemplar's field contains the situation, the direction (+-22.5 deg)
+    #: is unsafe for the reflexes, and a network action along it is handed to them (as it is near a
+    #: bump of this trial). The bumpers felt a door post the rangers cannot see; the network remembers.
+    remember_bumps: bool = True
 
 
 @dataclass(frozen=True)
@@ -70,17 +75,23 @@ class LearnerConfig:
     k_d: float = 0.5  # [ours] d_j is decreased only while above k_d: keeps a field able to match noise
     #: [ours] a cap the paper does not state: a module rewarded again and again (d_j += 0.1 each time)
     #: would otherwise swallow its neighbours' situations, and wide fields alias places whose best
-    #: actions differ (docs/learner.md: metric_scale and d_max).
-    d_max: float = 1.0
-    #: [ours] Euclidean distance over the 40 inputs is divided by this, so that d_j = 0.5 spans one to
-    #: two steps of travel (docs/learner.md: wider fields carry a learned move over more of the office
-    #: but alias the open floor with the doorway; neighbour_scale generalises the move instead).
-    metric_scale: float = 0.5
+    #: actions differ (docs/learner.md: metric_scale and d_max). 0.7: over 15 trials, fields grown to 1
+    #: carried moves from the office into the doorway and trials got lost again.
+    d_max: float = 0.7
+    #: [ours] the weighted Euclidean distance over the 40 inputs is divided by this. With ir_weight 4,
+    #: 0.8 makes a field on the open floor span a few steps of travel and one beside a wall or in the
+    #: doorway about one (docs/learner.md: wider fields alias the doorway and collide; narrower ones
+    #: learn the route but not the office around it).
+    metric_scale: float = 0.8
     #: [ours] per-component differences are capped at this before the Euclidean sum, so that one
     #: lost sonar echo (a component jumping to 1) cannot throw a situation out of every field.
     metric_cap: float = 0.3
     #: [ours] weight of the 8 goal-distance components in the metric (the 32 range components weigh 1).
     goal_weight: float = 2.0
+    #: [ours] weight of the 16 infrared components in the metric (the sonar's weigh 1). The infrared sees
+    #: only what is near (<= 0.6 m): weighed up, situations beside a wall or in a doorway stay apart
+    #: while the open floor, where every infrared reads 1, generalises over wide fields (metric_scale).
+    ir_weight: float = 4.0
     #: [ours] when the next situation is classified by the same module, learn from the step ("learn",
     #: the paper's rule) or wait until the module is left ("skip").
     self_transition: str = "skip"
@@ -135,6 +146,10 @@ class LearnerConfig:
     #: whose best move differs) is split off into a new module at its first bad step. Below
     #: -delta_tolerance, so that -0.5 <= delta < -0.3 is a penalty (c_j += 1: the exploration of IV.B).
     k_z: float = -0.5
+    #: [ours] a step that collided is always "rather badly" (VI.C), whatever delta says: with an aliased
+    #: module (a field grown over distant places) b_i - b_j can exceed the collision's -3, and a
+    #: collision must never count as a reward that widens the field and moves pa toward the bump.
+    collision_is_bad: bool = True
     #: [ours] growth joins a module only if its b_m is not below the new exemplar's estimate b_f by more
     #: than k_b
     #: (section III: a module's rules have similar long-term consequences).

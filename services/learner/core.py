@@ -213,7 +213,7 @@ class Learner:
                     trial.stay = pending if pending.source == "network" else None
                 else:
                     trial.stay = None
-                    learning = self._learn(pending, trial.carry_z + feedback.z, b_i)
+                    learning = self._learn(pending, trial.carry_z + feedback.z, b_i, feedback.collision)
                     trial.carry_z = 0.0
                 if at_goal:
                     self._backward_update(trial.path)  # VI.D
@@ -241,6 +241,10 @@ class Learner:
                     decision = Decision(direction * self.config.direction_step_deg, "reflex", None)
             else:
                 decision = self._network_action(x, cls)
+                if self.learning and self._bumped_before(x, obs, decision.direction_deg):
+                    # the reflexes, which know the bump, take this step, and the network grows here
+                    decision = self._reflex(x, obs, Classification.none(cls.activations))
+                    grew = True
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
         else:
@@ -266,21 +270,42 @@ class Learner:
         trial.visits.append(here)
 
     # ---------------------------------------------------------------- reflexes and growth (III, V.A, VI.A)
-    def _reflex_direction(self, x: np.ndarray, obs: Observation) -> int:
+    def _reflex_direction(self, x: np.ndarray, obs: Observation, remembered: np.ndarray | None = None) -> int:
         blocked = self._trial.collided_direction if self.config.reflex.collision_memory else None
         ranges = ranges_from_situation(x, self.sensing)
         unsafe = None
         if self._trial.bumps:
             unsafe = bump_blocked([b[:3] for b in self._trial.bumps], obs.odom[0], obs.odom[1],
                                   obs.goal_bearing_deg, self.config.reflex)
+        if remembered is not None and remembered.size:  # bumps felt here before (ReflexConfig.remember_bumps)
+            unsafe = np.zeros(len(ranges), dtype=bool) if unsafe is None else unsafe
+            unsafe[np.concatenate([remembered - 1, remembered, remembered + 1]) % len(ranges)] = True
         return choose_reflex(ranges, obs.travel_deg, self.config.reflex, blocked, self._trial.goal_turn, unsafe,
                              obs.goal_distance_m)
 
+    def _remembered_bumps(self, x: np.ndarray) -> np.ndarray | None:
+        return self.net.bumps_near(x) if self.config.reflex.remember_bumps else None
+
+    def _bumped_before(self, x: np.ndarray, obs: Observation, direction_deg: float) -> bool:
+        """[ours] The network's direction collided before here: in this trial near this place (bump
+        memory), or in any trial from a situation a bump's free exemplar contains (remember_bumps)."""
+        cfg = self.config.reflex
+        i = round(direction_deg / self.config.direction_step_deg) % self.config.n_directions
+        remembered = self._remembered_bumps(x)
+        if remembered is not None and np.any(angular_distance(remembered, i * self.config.direction_step_deg)
+                                             <= self.config.direction_step_deg + 1e-9):
+            return True
+        if cfg.remember_bumps and self._trial.bumps:
+            blocked = bump_blocked([b[:3] for b in self._trial.bumps], obs.odom[0], obs.odom[1],
+                                   obs.goal_bearing_deg, cfg)
+            return bool(blocked[i])
+        return False
+
     def _reflex(self, x: np.ndarray, obs: Observation, cls) -> Decision:
         """The reflexes get control and the situation becomes an exemplar (V.A)."""
-        r = self._reflex_direction(x, obs)
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
+        r = self._reflex_direction(x, obs, self._remembered_bumps(x))
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
         b_est = self._estimate_b(x, obs, r)
         module = net.overlapping_module(centre, r, b_est, self.config.k_b)
@@ -368,7 +393,7 @@ class Learner:
         cfg = self.config
         self.net.b[j] += (cfg.eta_better if delta >= 0.0 else cfg.eta_worse) * delta
 
-    def _learn(self, p: _Pending, z: float, b_i: float) -> Learning:
+    def _learn(self, p: _Pending, z: float, b_i: float, collided: bool = False) -> Learning:
         """Learn from module j's last step (or stay): delta = z + b_i - b_j (eqs. 4-8, VI.B-C)."""
         cfg = self.config
         net = self.net
@@ -380,7 +405,7 @@ class Learner:
             # The reflex chose, not module j: only j's estimate learns from what happened (TD, eq. 6).
             self._td(j, delta)
             return result
-        if delta >= cfg.k_z:  # VI.B performing within expectations
+        if delta >= cfg.k_z and not (collided and cfg.collision_is_bad):  # VI.B performing within expectations
             result.opportunity = "within_expectations"
             # exemplars allocated since the decision (VI.A of the next step) had no activation then
             a = p.a = np.pad(p.a, (0, net.n_exemplars - len(p.a)))
@@ -406,7 +431,8 @@ class Learner:
                     net.d[j] = max(net.d[j] - cfg.d_delta, cfg.k_d)
         else:  # VI.C performing rather badly: the situation needs another module
             result.opportunity = "rather_badly"
-            net.add_free_exemplar(p.x, float(net.d[j]))
+            bump = self._direction_index(p) if collided and cfg.reflex.remember_bumps else None
+            net.add_free_exemplar(p.x, float(net.d[j]), bump)
             if net.d[j] > cfg.k_d:
                 net.d[j] = max(net.d[j] - cfg.d_delta, cfg.k_d)
         return result

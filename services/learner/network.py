@@ -43,6 +43,7 @@ class Network:
         self._w = np.zeros(16)
         self._owner = np.zeros(16, dtype=np.int64)
         self._d_free = np.zeros(16)
+        self._bump = np.full(16, -1, dtype=np.int64)  # [ours] a free exemplar's direction that collided
         self.n_exemplars = 0
         self.d = np.zeros(0)
         self.b = np.zeros(0)
@@ -83,15 +84,17 @@ class Network:
         return widths
 
     # -- response (section IV.A) ---------------------------------------------------------
-    def distances(self, x: np.ndarray) -> np.ndarray:
-        """Distance of x to every exemplar: capped, weighted Euclidean, divided by metric_scale."""
+    def distances(self, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Distance of x to every exemplar (or those in ``rows``): capped, weighted Euclidean, / metric_scale."""
         cfg = self.config
-        diff = self.V - x  # one (n, 40) temporary, worked on in place: this is the learner's hot loop
+        diff = (self.V if rows is None else self.V[rows]) - x  # one (n, 40) temporary, worked on in place: the hot loop
         if cfg.metric_cap < 1.0:  # inputs are in [0, 1]: a cap of 1 or more never bites
             np.abs(diff, out=diff)
             np.minimum(diff, cfg.metric_cap, out=diff)
         if cfg.goal_weight != 1.0:
             diff[:, 32:] *= cfg.goal_weight  # the goal-distance code (section II)
+        if cfg.ir_weight != 1.0:
+            diff[:, :16] *= cfg.ir_weight  # the infrared: what is near
         return np.sqrt(np.einsum("ij,ij->i", diff, diff)) / cfg.metric_scale
 
     def activations(self, x: np.ndarray, ratio: np.ndarray | None = None) -> np.ndarray:
@@ -127,10 +130,12 @@ class Network:
             self._w = np.concatenate([self._w, np.zeros(grow)])
             self._owner = np.concatenate([self._owner, np.zeros(grow, dtype=np.int64)])
             self._d_free = np.concatenate([self._d_free, np.zeros(grow)])
+            self._bump = np.concatenate([self._bump, np.full(grow, -1, dtype=np.int64)])
         self._V[k] = v
         self._w[k] = 0.0  # "the weight of the link ... is initially set to zero"
         self._owner[k] = owner
         self._d_free[k] = d_free
+        self._bump[k] = -1
         self.n_exemplars += 1
         return k
 
@@ -184,9 +189,24 @@ class Network:
     def add_exemplar(self, x: np.ndarray, module: int) -> int:
         return self._append_exemplar(np.asarray(x, dtype=float), module)
 
-    def add_free_exemplar(self, x: np.ndarray, d: float) -> int:
-        """Section VI.C: an exemplar at the situation that no module owns."""
-        return self._append_exemplar(np.asarray(x, dtype=float), -1, d_free=d)
+    def add_free_exemplar(self, x: np.ndarray, d: float, bump: int | None = None) -> int:
+        """Section VI.C: an exemplar at the situation that no module owns.
+
+        [ours] ``bump``: the direction (index) whose step from this situation collided, if one did;
+        the reflexes do not take it where this exemplar's field contains the situation (:meth:`bumps_near`).
+        """
+        k = self._append_exemplar(np.asarray(x, dtype=float), -1, d_free=d)
+        if bump is not None:
+            self._bump[k] = bump
+        return k
+
+    def bumps_near(self, x: np.ndarray) -> np.ndarray:
+        """Directions that collided from the exemplars whose fields contain x (ReflexConfig.remember_bumps)."""
+        k = np.flatnonzero(self._bump[: self.n_exemplars] >= 0)
+        if k.size == 0:
+            return k
+        near = self.distances(x, k) < self.widths()[k]
+        return np.unique(self._bump[k[near]])
 
     def assign(self, k: int, module: int) -> None:
         """Give a free exemplar to a module (its weight stays 0: it never fired through a module)."""
@@ -211,9 +231,8 @@ class Network:
     def state(self) -> dict:
         n = self.n_exemplars
         return {"V": self._V[:n].copy(), "w": self._w[:n].copy(), "owner": self._owner[:n].copy(),
-                "d_free": self._d_free[:n].copy(), "d": self.d.copy(), "b": self.b.copy(),
-                "b0": self.b0.copy(),
-                "c": self.c.copy(), "pa": self.pa.copy()}
+                "d_free": self._d_free[:n].copy(), "bump": self._bump[:n].copy(), "d": self.d.copy(),
+                "b": self.b.copy(), "b0": self.b0.copy(), "c": self.c.copy(), "pa": self.pa.copy()}
 
     def load_state(self, state: dict) -> None:
         n = len(state["w"])
@@ -222,10 +241,12 @@ class Network:
         self._w = np.zeros(cap)
         self._owner = np.zeros(cap, dtype=np.int64)
         self._d_free = np.zeros(cap)
+        self._bump = np.full(cap, -1, dtype=np.int64)
         self._V[:n] = state["V"]
         self._w[:n] = state["w"]
         self._owner[:n] = state["owner"]
         self._d_free[:n] = state["d_free"]
+        self._bump[:n] = state.get("bump", np.full(n, -1))
         self.n_exemplars = n
         self.d = np.asarray(state["d"], dtype=float).copy()
         self.b = np.asarray(state["b"], dtype=float).copy()
