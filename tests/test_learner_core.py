@@ -418,7 +418,7 @@ def test_a_collision_is_rather_badly_even_when_b_i_makes_delta_look_good():
 def test_a_remembered_bump_keeps_reflexes_and_network_off_that_direction_in_later_trials():
     reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
     cfg = dataclasses.replace(HAND, collision_is_bad=True, reflex=reflex)
-    learner, net, x, x_next, j, _i = two_modules(cfg)  # j's pa: straight at the goal (index 0)
+    learner, net, x, x_next, _j, _i = two_modules(cfg)  # j's pa: straight at the goal (index 0)
     learner.start_trial()
     assert round(learner.observe(Observation(x, 5.0, 0.0)).decision.direction_deg / 22.5) == 0
     learner.observe(Observation(x_next, 5.0, 0.0), Feedback(-3.0, collision=True))  # the step hit something
