@@ -433,6 +433,17 @@ def test_a_remembered_bump_keeps_reflexes_and_network_off_that_direction_in_late
     assert list(again.net.bumps_near(x)) == [0]  # and with the checkpoint
 
 
+def test_a_reflex_step_that_collides_is_remembered_too():
+    reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
+    learner = Learner(dataclasses.replace(HAND, reflex=reflex), np.random.default_rng(0))
+    x = situation()
+    learner.start_trial()
+    d = learner.observe(Observation(x, 5.0, 0.0)).decision  # nothing learned yet: the reflexes act
+    assert d.source == "reflex"
+    learner.observe(Observation(situation(3.0), 5.0, 0.0), Feedback(-3.0, collision=True))
+    assert list(learner.net.bumps_near(x)) == [round(d.direction_deg / 22.5) % 16]
+
+
 def test_a_network_action_along_a_remembered_bump_is_handed_to_the_reflexes():
     reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
     cfg = dataclasses.replace(HAND, reflex=reflex)

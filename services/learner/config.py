@@ -60,10 +60,10 @@ class ReflexConfig:
     bump_memory_steps: int = 6
     bump_radius_m: float = 0.3
     bump_halfwidth_deg: float = 30.0
-    #: [ours] a step that collided leaves its free exemplar (VI.C) with the direction that collided: in
-    #: any later trial, wherever that exemplar's field contains the situation, the direction (+-22.5 deg)
-    #: is unsafe for the reflexes, and a network action along it is handed to them (as it is near a
-    #: bump of this trial). The bumpers felt a door post the rangers cannot see; the network remembers.
+    #: [ours] a step that collided leaves a free exemplar (VI.C; a reflex step too) with the direction that
+    #: collided: in any later trial, wherever that exemplar's field contains the situation, the direction
+    #: (+-22.5 deg) is unsafe for the reflexes, and a network action along it is handed to them (as it is
+    #: near a bump of this trial). The bumpers felt a door post the rangers cannot see; the network remembers.
     remember_bumps: bool = True
 
 

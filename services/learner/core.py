@@ -404,6 +404,8 @@ class Learner:
         if p.source == "reflex":
             # The reflex chose, not module j: only j's estimate learns from what happened (TD, eq. 6).
             self._td(j, delta)
+            if collided and cfg.reflex.remember_bumps:  # the bump is remembered as for a network step
+                net.add_free_exemplar(p.x, float(net.d[j]), self._direction_index(p))
             return result
         if delta >= cfg.k_z and not (collided and cfg.collision_is_bad):  # VI.B performing within expectations
             result.opportunity = "within_expectations"
