@@ -346,14 +346,19 @@ def test_within_expectations_penalty_counts_and_narrows_down_to_k_d():
     assert act > 0
 
 
-def test_a_delta_within_the_tolerance_is_neither_reward_nor_penalty():
-    cfg = dataclasses.replace(HAND, delta_tolerance=0.3)
+def _one_module_deciding(cfg: LearnerConfig):
+    """A learner with one module (b = -2) at the open situation, which has just chosen an action there."""
     learner = Learner(cfg, np.random.default_rng(0))
     net = learner.net
     j = net.new_module(0, -2.0)
     net.add_exemplar(situation(), j)
     learner.start_trial()
     learner.observe(open_obs())
+    return learner, net, j
+
+
+def test_a_delta_within_the_tolerance_is_neither_reward_nor_penalty():
+    learner, net, j = _one_module_deciding(dataclasses.replace(HAND, delta_tolerance=0.3))
     out = learner.observe(open_obs(), Feedback(-0.2))  # delta = -0.2: within the noise
     assert out.learning.opportunity == "within_expectations"
     assert (net.c[j], net.d[j]) == (0, 0.5) and net.b[j] == pytest.approx(-2.0 - 0.075 * 0.2)  # TD only
@@ -362,13 +367,7 @@ def test_a_delta_within_the_tolerance_is_neither_reward_nor_penalty():
 
 
 def test_not_improved_counts_every_use_that_is_no_reward_but_narrows_only_on_a_penalty():
-    cfg = dataclasses.replace(HAND, delta_tolerance=0.3, c_counts="not_improved")
-    learner = Learner(cfg, np.random.default_rng(0))
-    net = learner.net
-    j = net.new_module(0, -2.0)
-    net.add_exemplar(situation(), j)
-    learner.start_trial()
-    learner.observe(open_obs())
+    learner, net, j = _one_module_deciding(dataclasses.replace(HAND, delta_tolerance=0.3, c_counts="not_improved"))
     learner.observe(open_obs(), Feedback(-0.2))  # delta = -0.2: no improvement, no real disappointment
     assert (net.c[j], net.d[j]) == (1, 0.5)
 
