@@ -68,13 +68,17 @@ def test_full_step_cycle_forwards_each_step_once(gate):
     assert isinstance(gate.on_action(action(1, 1), True), MotorCommand)
 
 
-def test_action_of_another_trial_is_stale(gate):
-    assert gate.on_action(action(2, 0), True).kind == "stale_trial"
+def test_action_of_an_older_trial_is_stale(gate):
     assert gate.on_action(action(0, 0), True).kind == "stale_trial"
 
 
-def test_action_before_any_trial_is_stale():
-    assert CommandGate(SafetyConfig(), header).on_action(action(1, 0), True).kind == "stale_trial"
+def test_action_before_its_trial_starts_is_held_until_its_situation_arrives():
+    g = CommandGate(SafetyConfig(), header)
+    assert g.on_action(action(1, 0), True) is None  # its trial's start is on its way: held
+    assert g.on_trial(trial(1)) is None and g.retry(True) is None  # still early: no situation yet
+    assert g.on_situation(situation(1, 0)) is None
+    cmd = g.retry(True)
+    assert isinstance(cmd, MotorCommand) and (cmd.header.trial, cmd.header.step) == (1, 0)
 
 
 def test_action_after_the_trial_ended_is_refused(gate):
@@ -83,10 +87,22 @@ def test_action_after_the_trial_ended_is_refused(gate):
 
 
 def test_action_for_another_step_is_wrong_step(gate):
-    assert gate.on_action(action(1, 1), True).kind == "wrong_step"
-    fresh = CommandGate(SafetyConfig(), header)
-    fresh.on_trial(trial(1))
-    assert fresh.on_action(action(1, 0), True).kind == "wrong_step"  # no situation yet
+    assert gate.on_action(action(1, 2), True).kind == "wrong_step"  # two steps ahead: never valid
+    gate.on_action(action(1, 0), True)
+    gate.on_step_report(report(1, 0))
+    gate.on_situation(situation(1, 1))
+    assert gate.on_action(action(1, 2), True) is None  # the next step's: held
+    gate.on_trial(trial(1, event="end"))
+    assert gate.retry(True) == Drop("trial_ended", "action of trial 1 after its end", "action")
+
+
+def test_action_before_its_situation_is_held_and_forwarded_when_it_arrives(gate):
+    gate.on_action(action(1, 0), True)
+    gate.on_step_report(report(1, 0))
+    assert gate.on_action(action(1, 1), True) is None  # the learner's action overtook sensing's Situation
+    assert gate.on_situation(situation(1, 1)) is None
+    cmd = gate.retry(True)
+    assert isinstance(cmd, MotorCommand) and cmd.header.step == 1
 
 
 def test_second_action_for_a_forwarded_step_is_duplicate(gate):
@@ -96,12 +112,13 @@ def test_second_action_for_a_forwarded_step_is_duplicate(gate):
     assert gate.on_action(action(1, 0), True).kind == "duplicate"
 
 
-def test_action_while_a_motion_is_in_progress_is_busy(gate):
+def test_action_while_the_previous_motion_is_unreported_is_held_until_its_report(gate):
     gate.on_action(action(1, 0), True)
     gate.on_situation(situation(1, 1))  # arrived before the step report of the motion
-    assert gate.on_action(action(1, 1), True).kind == "busy"
+    assert gate.on_action(action(1, 1), True) is None and gate.retry(True) is None  # held, still early
+    assert gate.on_action(action(1, 1), True) is None
     gate.on_step_report(report(1, 0))
-    assert isinstance(gate.on_action(action(1, 1), True), MotorCommand)
+    assert isinstance(gate.retry(True), MotorCommand)
 
 
 def test_action_while_the_learner_is_lost_is_refused_and_can_come_again(gate):

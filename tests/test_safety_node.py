@@ -86,7 +86,7 @@ def test_gate_forwards_one_command_per_step_and_the_routine_stops_the_motion(saf
     tester.put_raw(T.ACTION.name, b"\x93garbage")
     bad = Action(header=h(1, 0), direction_deg=0.0, source="reflex").model_dump()
     tester.put_raw(T.ACTION.name, msgpack.packb({**bad, "direction_deg": 270.0}))  # out of range: invalid
-    tester.put(T.ACTION, Action(header=h(1, 1), direction_deg=0.0, source="reflex"))  # wrong step
+    tester.put(T.ACTION, Action(header=h(1, 2), direction_deg=0.0, source="reflex"))  # wrong step
     tester.put(T.ACTION, Action(header=h(1, 0), direction_deg=-90.0, source="network", module=0))
     tester.put(T.ACTION, Action(header=h(1, 0), direction_deg=45.0, source="network", module=0))  # duplicate
     assert _wait(lambda: len(out.cmds) == 1)

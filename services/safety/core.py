@@ -57,22 +57,32 @@ class SafetyCore:
         return self._state(self.failsafe.initial())[0]
 
     # -- the command chain -----------------------------------------------------------
+    def _retry(self) -> list[Out]:
+        """An early action the message just handled may have made valid (gate.py)."""
+        out = self.gate.retry(self.failsafe.learner_alive)
+        return [] if out is None else [out]
+
     def on_trial(self, msg: TrialControl) -> list[Out]:
         drop = self.gate.on_trial(msg)
         if drop is not None:
             return [drop]
-        return self._state(self.failsafe.on_trial(msg.header.trial)) if msg.event == "start" else []
+        if msg.event != "start":
+            return []
+        return self._state(self.failsafe.on_trial(msg.header.trial)) + self._retry()
 
     def on_situation(self, sit: Situation) -> list[Out]:
         drop = self.gate.on_situation(sit)
-        return [drop] if drop else self._state(self.failsafe.on_step(sit.header.trial, sit.header.step))
+        if drop:
+            return [drop]
+        return self._state(self.failsafe.on_step(sit.header.trial, sit.header.step)) + self._retry()
 
     def on_action(self, action: Action) -> list[Out]:
-        return [self.gate.on_action(action, self.failsafe.learner_alive)]
+        out = self.gate.on_action(action, self.failsafe.learner_alive)
+        return [] if out is None else [out]
 
     def on_step_report(self, report: StepReport) -> list[Out]:
         drop = self.gate.on_step_report(report)
-        return [drop] if drop else []
+        return [drop] if drop else self._retry()
 
     def on_alive(self, service: str, alive: bool) -> list[Out]:
         return self._state(self.failsafe.on_alive(service, alive))

@@ -11,6 +11,12 @@ Only safety publishes motor commands. An action is forwarded only when
 A motion is in progress from forwarding its command until the StepReport of
 that step arrives (or a new trial starts). Malformed actions never get here:
 the bus drops and counts them as ``action:invalid``.
+
+An action that is only *early* — its trial's start, its step's Situation or the previous
+step's StepReport has not reached safety yet (they come from other publishers, so Zenoh does not
+order them with the learner's action) — is held, one at a time, and checked again when that
+message arrives (:meth:`CommandGate.retry`): refusing it would leave the lockstep robot waiting
+for an action that never comes.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ class Drop:
 
     kind: str
     detail: str = ""
+    topic: str | None = None  # the refused message's topic, when it is not the one being handled
 
 
 class CommandGate:
@@ -40,6 +47,7 @@ class CommandGate:
         self.situation: Situation | None = None  # the latest of the current trial
         self.forwarded: set[int] = set()
         self.motion: int | None = None  # step of the command in flight
+        self.early: Action | None = None  # an action that arrived before what makes it valid (module doc)
 
     def on_trial(self, msg: TrialControl) -> Drop | None:
         t = msg.header.trial
@@ -73,8 +81,31 @@ class CommandGate:
         self.motion = None
         return None
 
-    def on_action(self, action: Action, learner_alive: bool) -> MotorCommand | Drop:
+    def _is_early(self, t: int, n: int) -> bool:
+        """Whether Action(t, n) would be valid once the messages it depends on arrive."""
+        if self.trial is None or t > self.trial:
+            return True  # its trial's start is on its way
+        if t != self.trial or not self.active or n in self.forwarded:
+            return False
+        latest = None if self.situation is None else self.situation.header.step
+        if latest is None or n == latest + 1:
+            return n == 0 or latest is not None  # its Situation is on its way
+        return n == latest and self.motion == n - 1  # the previous step's StepReport is on its way
+
+    def retry(self, learner_alive: bool) -> MotorCommand | Drop | None:
+        """Check the held action again (after a trial start, a Situation or a StepReport)."""
+        action, self.early = self.early, None
+        if action is None:
+            return None
+        out = self.on_action(action, learner_alive)
+        return Drop(out.kind, out.detail, "action") if isinstance(out, Drop) else out
+
+    def on_action(self, action: Action, learner_alive: bool) -> MotorCommand | Drop | None:
+        """The command, a refusal, or None: the action is early and held (module doc)."""
         t, n = action.header.trial, action.header.step
+        if self._is_early(t, n):
+            self.early = action
+            return None
         if self.trial is None or t != self.trial:
             return Drop("stale_trial", f"action of trial {t}, current {self.trial}")
         if not self.active:

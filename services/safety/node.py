@@ -48,7 +48,7 @@ class SafetyNode(Node):
     def _emit(self, source: T.Topic | None, outs: list[Out]) -> None:
         for out in outs:
             if isinstance(out, Drop):
-                self.bus.reject(source.name if source else "safety", out.kind, out.detail)
+                self.bus.reject(out.topic or (source.name if source else "safety"), out.kind, out.detail)
             elif isinstance(out, MotorCommand):
                 self.bus.put(T.CMD, out)
             elif isinstance(out, SafetyState):
