@@ -101,8 +101,8 @@ def test_a_motion_in_progress_stops_without_retracting_when_the_learner_is_lost(
 
 def test_an_action_that_overtook_its_situation_is_sent_when_the_situation_arrives():
     core = started_core()
-    [cmd] = core.on_action(Action(header=h(1, 0), direction_deg=0.0, source="reflex"))
-    assert core.on_step_report(step_report(1, 0)) == []
+    [first] = core.on_action(Action(header=h(1, 0), direction_deg=0.0, source="reflex"))
+    assert isinstance(first, MotorCommand) and core.on_step_report(step_report(1, 0)) == []
     assert core.on_action(Action(header=h(1, 1), direction_deg=0.0, source="reflex")) == []  # held, not refused
     outs = core.on_situation(Situation(header=h(1, 1), x=[1.0] * 40, goal_distance_m=3.0, goal_bearing_deg=0.0,
                                        odom=Pose2D(x=0.0, y=0.0, theta_deg=0.0)))
