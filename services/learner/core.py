@@ -241,10 +241,14 @@ class Learner:
                     decision = Decision(direction * self.config.direction_step_deg, "reflex", None)
             else:
                 decision = self._network_action(x, cls)
-                if self.learning and self._bumped_before(x, obs, decision.direction_deg):
-                    # the reflexes, which know the bump, take this step, and the network grows here
-                    decision = self._reflex(x, obs, Classification.none(cls.activations))
-                    grew = True
+                if self.learning and self.config.reflex.remember_bumps:
+                    unsafe = self._unsafe(x, obs, remembered=True)
+                    if unsafe[round(decision.direction_deg / self.config.direction_step_deg) % len(unsafe)]:
+                        # [ours] the network's move collided before here (this trial nearby, or any trial
+                        # from a situation a bump's exemplar contains): the reflexes, which know the bump,
+                        # take this step, and the network grows here
+                        decision = self._reflex(x, obs, Classification.none(cls.activations), unsafe)
+                        grew = True
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
         else:
@@ -270,42 +274,32 @@ class Learner:
         trial.visits.append(here)
 
     # ---------------------------------------------------------------- reflexes and growth (III, V.A, VI.A)
-    def _reflex_direction(self, x: np.ndarray, obs: Observation, remembered: np.ndarray | None = None) -> int:
-        blocked = self._trial.collided_direction if self.config.reflex.collision_memory else None
-        ranges = ranges_from_situation(x, self.sensing)
-        unsafe = None
+    def _unsafe(self, x: np.ndarray, obs: Observation, remembered: bool) -> np.ndarray:
+        """Directions the bumpers ruled out: this trial's bump memory near here and, with ``remembered``,
+        the bumps kept by free exemplars whose fields contain the situation (ReflexConfig.remember_bumps)."""
+        cfg = self.config
+        unsafe = np.zeros(cfg.n_directions, dtype=bool)
         if self._trial.bumps:
-            unsafe = bump_blocked([b[:3] for b in self._trial.bumps], obs.odom[0], obs.odom[1],
-                                  obs.goal_bearing_deg, self.config.reflex)
-        if remembered is not None and remembered.size:  # bumps felt here before (ReflexConfig.remember_bumps)
-            unsafe = np.zeros(len(ranges), dtype=bool) if unsafe is None else unsafe
-            unsafe[np.concatenate([remembered - 1, remembered, remembered + 1]) % len(ranges)] = True
-        return choose_reflex(ranges, obs.travel_deg, self.config.reflex, blocked, self._trial.goal_turn, unsafe,
-                             obs.goal_distance_m)
+            unsafe |= bump_blocked([b[:3] for b in self._trial.bumps], obs.odom[0], obs.odom[1],
+                                   obs.goal_bearing_deg, cfg.reflex)
+        if remembered and cfg.reflex.remember_bumps:
+            hit = self.net.bumps_near(x)  # each with its neighbours, +-22.5 deg
+            unsafe[np.concatenate([hit - 1, hit, hit + 1]) % cfg.n_directions] = True
+        return unsafe
 
-    def _remembered_bumps(self, x: np.ndarray) -> np.ndarray | None:
-        return self.net.bumps_near(x) if self.config.reflex.remember_bumps else None
+    def _reflex_direction(self, x: np.ndarray, obs: Observation, unsafe: np.ndarray | None = None) -> int:
+        """The reflex's choice; ``unsafe`` defaults to this trial's bump memory alone (:meth:`_unsafe`)."""
+        blocked = self._trial.collided_direction if self.config.reflex.collision_memory else None
+        if unsafe is None:
+            unsafe = self._unsafe(x, obs, remembered=False)
+        return choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
+                             self._trial.goal_turn, unsafe, obs.goal_distance_m)
 
-    def _bumped_before(self, x: np.ndarray, obs: Observation, direction_deg: float) -> bool:
-        """[ours] The network's direction collided before here: in this trial near this place (bump
-        memory), or in any trial from a situation a bump's free exemplar contains (remember_bumps)."""
-        cfg = self.config.reflex
-        i = round(direction_deg / self.config.direction_step_deg) % self.config.n_directions
-        remembered = self._remembered_bumps(x)
-        if remembered is not None and np.any(angular_distance(remembered, i * self.config.direction_step_deg)
-                                             <= self.config.direction_step_deg + 1e-9):
-            return True
-        if cfg.remember_bumps and self._trial.bumps:
-            blocked = bump_blocked([b[:3] for b in self._trial.bumps], obs.odom[0], obs.odom[1],
-                                   obs.goal_bearing_deg, cfg)
-            return bool(blocked[i])
-        return False
-
-    def _reflex(self, x: np.ndarray, obs: Observation, cls) -> Decision:
-        """The reflexes get control and the situation becomes an exemplar (V.A)."""
+    def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None) -> Decision:
+        """The reflexes get control and the situation becomes an exemplar (V.A); ``unsafe``, if known."""
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
-        r = self._reflex_direction(x, obs, self._remembered_bumps(x))
+        r = self._reflex_direction(x, obs, unsafe if unsafe is not None else self._unsafe(x, obs, remembered=True))
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
         b_est = self._estimate_b(x, obs, r)
         module = net.overlapping_module(centre, r, b_est, self.config.k_b)
@@ -401,11 +395,12 @@ class Learner:
         b_j = float(net.b[j])
         delta = z + b_i - b_j
         result = Learning(z=z, b_j=b_j, b_i=b_i, delta=delta, reward=delta > 0.0)
+        bump = self._direction_index(p) if collided and cfg.reflex.remember_bumps else None  # [ours] kept below
         if p.source == "reflex":
             # The reflex chose, not module j: only j's estimate learns from what happened (TD, eq. 6).
             self._td(j, delta)
-            if collided and cfg.reflex.remember_bumps:  # the bump is remembered as for a network step
-                net.add_free_exemplar(p.x, float(net.d[j]), self._direction_index(p))
+            if bump is not None:  # the bump is remembered as for a network step
+                net.add_free_exemplar(p.x, float(net.d[j]), bump)
             return result
         if delta >= cfg.k_z and not (collided and cfg.collision_is_bad):  # VI.B performing within expectations
             result.opportunity = "within_expectations"
@@ -433,7 +428,6 @@ class Learner:
                     net.d[j] = max(net.d[j] - cfg.d_delta, cfg.k_d)
         else:  # VI.C performing rather badly: the situation needs another module
             result.opportunity = "rather_badly"
-            bump = self._direction_index(p) if collided and cfg.reflex.remember_bumps else None
             net.add_free_exemplar(p.x, float(net.d[j]), bump)
             if net.d[j] > cfg.k_d:
                 net.d[j] = max(net.d[j] - cfg.d_delta, cfg.k_d)

@@ -87,9 +87,11 @@ class CommandGate:
             return True  # its trial's start is on its way
         if t != self.trial or not self.active or n in self.forwarded:
             return False
-        latest = None if self.situation is None else self.situation.header.step
-        if latest is None or n == latest + 1:
-            return n == 0 or latest is not None  # its Situation is on its way
+        if self.situation is None:
+            return n == 0  # the trial's first Situation is on its way
+        latest = self.situation.header.step
+        if n == latest + 1:
+            return True  # its Situation is on its way
         return n == latest and self.motion == n - 1  # the previous step's StepReport is on its way
 
     def retry(self, learner_alive: bool) -> MotorCommand | Drop | None:
