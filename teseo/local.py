@@ -18,37 +18,19 @@ from schemas import (
     Header,
     MotorCommand,
     Point2D,
-    Pose2D,
     Reinforcement,
-    Scan,
     Situation,
     StepReport,
     TrialControl,
 )
 from services.evaluator.core import EvaluatorConfig, EvaluatorCore
-from services.robot import wrap_deg
 from services.safety.config import SafetyConfig
 from services.safety.core import SafetyCore
 from services.sensing.core import SensingConfig, SensingCore
 from services.simulator.config import SimConfig
-from services.simulator.core import Body, Reading, StepOutcome
+from services.simulator.core import Body, Reading
+from services.simulator.messages import pose_message, report_message, scan_message
 from services.simulator.world import World, load_world
-
-
-def reading_to_scan(reading: Reading, header: Header, phase: str) -> Scan:
-    """A body reading as the Scan message the simulator publishes."""
-    return Scan(header=header, phase=phase, substep=reading.substep,
-                sonar_m=[float(v) for v in reading.sonar_m], ir_m=[float(v) for v in reading.ir_m],
-                bumpers=[bool(b) for b in reading.bumpers],
-                odom=Pose2D(x=reading.odom[0], y=reading.odom[1], theta_deg=float(wrap_deg(reading.odom[2]))),
-                turret_deg=float(wrap_deg(reading.turret_deg)))
-
-
-def outcome_to_report(outcome: StepOutcome, header: Header) -> StepReport:
-    return StepReport(header=header, travelled_m=outcome.travelled_m, commanded_m=outcome.commanded_m,
-                      clearance_m=outcome.clearance_m, collision=outcome.collision, stopped=outcome.stopped,
-                      retracted_m=outcome.retracted_m, substeps=outcome.substeps,
-                      odom=Pose2D(x=outcome.odom[0], y=outcome.odom[1], theta_deg=float(wrap_deg(outcome.odom[2]))))
 
 
 @dataclass
@@ -92,13 +74,13 @@ class LocalRobot:
                 raise ValueError(f"trial {trial} refused: {drop.kind} {drop.detail}")
         reading = self.body.reset(goal, pose=pose, seed=seed)
         self.trial, self.step_index = trial, 0
-        truth = GroundTruth(header=self._header(trial, 0), pose=_pose(self.body.true_pose), path_m=0.0,
+        truth = GroundTruth(header=self._header(trial, 0), pose=pose_message(self.body.true_pose), path_m=0.0,
                             collision=False)
         self.situation = self._settle(reading)
         return control, truth, self.situation
 
     def _settle(self, reading: Reading) -> Situation:
-        out = self.sensing.on_scan(reading_to_scan(reading, self._header(self.trial, self.step_index), "settled"))
+        out = self.sensing.on_scan(scan_message(reading, self._header(self.trial, self.step_index), "settled"))
         if isinstance(out, Situation):
             self.safety.on_situation(out)
             return out
@@ -121,16 +103,16 @@ class LocalRobot:
         body.begin(cmd.heading_deg, cmd.distance_m)
         emergency = False
         while not body.motion_done:
-            scan = reading_to_scan(body.substep(), self._header(t, n), "substep")
+            scan = scan_message(body.substep(), self._header(t, n), "substep")
             verdict = self.safety.verdict(scan)
             self.safety.on_verdict(scan, verdict)
             if verdict.verdict == "stop_retract":
                 emergency = True
                 body.stop(verdict.retract_m)
         outcome = body.finish()
-        report = outcome_to_report(outcome, self._header(t, n))
+        report = report_message(outcome, self._header(t, n))
         self.safety.on_step_report(report)
-        truth = GroundTruth(header=self._header(t, n + 1), pose=_pose(outcome.truth), path_m=outcome.path_m,
+        truth = GroundTruth(header=self._header(t, n + 1), pose=pose_message(outcome.truth), path_m=outcome.path_m,
                             collision=outcome.collision)
         self.step_index = n + 1
         self.situation = self._settle(body.scan())
@@ -150,7 +132,3 @@ class LocalRobot:
 
     def close(self) -> None:
         self.body.close()
-
-
-def _pose(p: tuple[float, float, float]) -> Pose2D:
-    return Pose2D(x=p[0], y=p[1], theta_deg=float(wrap_deg(p[2])))

@@ -28,7 +28,8 @@ CFG = LearnerConfig()  # the defaults
 HAND = dataclasses.replace(CFG, metric_cap=1.0, goal_weight=1.0, metric_scale=1.0, self_transition="learn",
                            inherit_b=False, sigma_floor=0.05, sigma_per_count=0.1, sigma_max=0.5, k_d=0.2,
                            k_z=-1.0, backward_eta=None, d_max=1.5, delta_tolerance=0.0, as_step_max=0.5,
-                           neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False,
+                           neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False, borrow_margin=0.0,
+                           grow_from_neighbours=False,
                            reflex=dataclasses.replace(CFG.reflex, remember_bumps=False))
 
 
@@ -119,6 +120,55 @@ def test_pa_can_be_borrowed_from_a_neighbour_that_does_not_classify_the_situatio
     learner.start_trial()
     decision = learner.observe(open_obs(x)).decision  # c_j = 0: divisible by 3, pa is borrowed
     assert decision.module == 0 and decision.pa_deg == pytest.approx(expected_pa * 22.5)
+
+
+@pytest.mark.parametrize("margin, expected_pa", [(0.0, 14), (3.9, 14), (4.0, 2), (6.0, 2)])
+def test_pa_is_borrowed_only_from_a_neighbour_better_by_more_than_the_borrow_margin(margin, expected_pa):
+    learner, x = _learner_with_two_modules(0)  # b_m - b_j = -1 - (-5) = 4
+    learner.config = dataclasses.replace(HAND, borrow_margin=margin)
+    decision = learner.observe(open_obs(x)).decision
+    assert decision.module == 0 and decision.pa_deg == pytest.approx(expected_pa * 22.5)
+
+
+def _unexperienced_next_to(pa_m: int, b_m: float, margin: float, ranges_m=5.0):
+    """A situation whose nearest exemplar is a free one (VI.C), with a neighbour m (pa_m, b_m) 1.5 field
+    widths away, and grow_from_neighbours."""
+    cfg = dataclasses.replace(HAND, neighbour_scale=2.0, grow_from_neighbours=True, borrow_margin=margin)
+    learner = Learner(cfg, np.random.default_rng(0))
+    x = situation(ranges_m)
+    m = learner.net.new_module(pa_m, b_m)
+    learner.net.add_exemplar(x + 0.75 / np.sqrt(40), m)
+    learner.net.add_free_exemplar(x + 0.01, HAND.d_init, None)
+    learner.start_trial()
+    return learner, learner.observe(open_obs(x, dist=5.0)), m
+
+
+def test_no_neighbour_lends_its_pa_where_no_exemplar_is_active():
+    cfg = dataclasses.replace(HAND, neighbour_scale=2.0, grow_from_neighbours=True, borrow_margin=3.0)
+    learner = Learner(cfg, np.random.default_rng(0))
+    x = situation()
+    m = learner.net.new_module(2, -1.0)
+    learner.net.add_exemplar(x + 0.75 / np.sqrt(40), m)  # a neighbour, but its field does not reach x
+    learner.start_trial()
+    out = learner.observe(open_obs(x, dist=5.0))
+    assert out.grew and out.decision.source == "reflex" and out.decision.direction_deg == 0.0
+
+
+def test_next_to_a_free_exemplar_growth_takes_a_clearly_better_neighbours_safe_pa():
+    # the reflex heads for the goal (direction 0) with b_f = -(0.3 * 4.75 m) / 0.254 m ~ -5.6
+    learner, out, m = _unexperienced_next_to(pa_m=2, b_m=-1.0, margin=3.0)
+    assert out.grew and out.decision.source == "network" and out.decision.direction_deg == pytest.approx(45.0)
+    j = out.decision.module
+    assert j != m and learner.net.pa[j] == 2 and learner.net.n_free == 0  # the free exemplar, pa borrowed
+    _, out, _ = _unexperienced_next_to(pa_m=2, b_m=-1.0, margin=5.0)  # not better by more than the margin
+    assert out.decision.source == "reflex" and out.decision.direction_deg == 0.0
+
+
+def test_an_unsafe_neighbours_pa_is_not_borrowed_for_growth():
+    ranges = np.full(16, 5.0)
+    ranges[1:4] = 0.3  # a wall at 22.5-67.5 deg: the neighbour's pa 2 would drive into it
+    _, out, _ = _unexperienced_next_to(pa_m=2, b_m=-1.0, margin=3.0, ranges_m=ranges)
+    assert out.grew and out.decision.source == "reflex" and out.decision.direction_deg != pytest.approx(45.0)
 
 
 @given(st.integers(0, 50), st.floats(-20, 20), st.integers(0, 2**32 - 1))

@@ -169,7 +169,7 @@ class Learner:
         x = np.asarray(obs.x, dtype=float)
         trial = self._trial
         trial.goal_turn = unwrap_goal_turn(trial.goal_turn, obs.travel_deg, self.config.reflex.goal_turn_limit_deg)
-        if abs(trial.goal_turn) > 180.0 and self._goal_way_free(x):
+        if abs(trial.goal_turn) > 180.0 and self._safe(x, 0):
             # more than half a turn round an obstacle, and the way to the goal is free: nothing left to
             # go round (without this, a robot that circled the goal would "unwind" by driving away)
             trial.goal_turn = float(wrap_deg(-obs.travel_deg))
@@ -223,22 +223,15 @@ class Learner:
                 act = False
 
         if act and decision is None and self.learning and trial.escape_left > 0:
-            # [ours] the robot came back where it was: the reflexes take over for a few steps (and the
-            # network grows, as for unexperienced situations), whatever the modules say here
-            decision = self._reflex(x, obs, Classification.none())
-            grew = True
+            # [ours] the robot came back where it was: the reflexes take over for a few steps, whatever
+            # the modules say here (the network grows, as for unexperienced situations)
+            decision, grew = self._reflex_step(x, obs, Classification.none())
         if decision is not None and decision.source == "reflex" and trial.escape_left > 0:
             trial.escape_left -= 1  # a reflex step, here or for an unexperienced situation (VI.A above)
         if act and decision is None:
             cls = self.net.classify(x)
             if cls.winner is None:
-                if self.learning:
-                    decision = self._reflex(x, obs, cls)
-                    grew = True
-                else:  # greedy: no growth, the reflex alone (its collision memory still works)
-                    direction = self._reflex_direction(x, obs)
-                    self._trial.pending = _Pending(x=x, module=-1, source="reflex", pa=direction)
-                    decision = Decision(direction * self.config.direction_step_deg, "reflex", None)
+                decision, grew = self._reflex_step(x, obs, cls)
             else:
                 decision = self._network_action(x, cls)
                 if self.learning and self.config.reflex.remember_bumps:
@@ -254,10 +247,6 @@ class Learner:
         else:
             trial.pending = None
         return Outcome(decision, learning, grew, goal_update)
-
-    def _goal_way_free(self, x: np.ndarray) -> bool:
-        cfg = self.config.reflex
-        return bool(corridor_free(ranges_from_situation(x, self.sensing), cfg.margin_m)[0] >= cfg.lookahead_m)
 
     def _watch_loops(self, obs: Observation) -> None:
         """[ours] A loop: the robot is back within ``loop_radius_m`` of where it was at least
@@ -295,11 +284,30 @@ class Learner:
         return choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
                              self._trial.goal_turn, unsafe, obs.goal_distance_m)
 
+    def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification,
+                     unsafe: np.ndarray | None = None) -> tuple[Decision, bool]:
+        """The reflexes act, and if learning the network grows (V.A); in greedy mode the reflex alone (its
+        collision memory still works): no module, nothing learned."""
+        if self.learning:
+            return self._reflex(x, obs, cls, unsafe), True
+        direction = self._reflex_direction(x, obs, unsafe)
+        self._trial.pending = _Pending(x=x, module=-1, source="reflex", pa=direction)
+        return Decision(direction * self.config.direction_step_deg, "reflex", None), False
+
     def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None) -> Decision:
         """The reflexes get control and the situation becomes an exemplar (V.A); ``unsafe``, if known."""
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
-        r = self._reflex_direction(x, obs, unsafe if unsafe is not None else self._unsafe(x, obs, remembered=True))
+        unsafe = unsafe if unsafe is not None else self._unsafe(x, obs, remembered=True)
+        r = self._reflex_direction(x, obs, unsafe)
+        source = "reflex"
+        if self.config.grow_from_neighbours and self._trial.escape_left == 0:
+            # [ours] IV.B's neighbours in V.A (config.grow_from_neighbours): next to a free exemplar, a
+            # neighbouring module clearly better than where the reflex's move is estimated to lead lends its
+            # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
+            m = self._best_neighbour(cls, self._estimate_b(x, obs, r))
+            if m is not None and not unsafe[net.pa[m]] and self._safe(x, int(net.pa[m])):
+                r, source = int(net.pa[m]), "network"
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
         b_est = self._estimate_b(x, obs, r)
         module = net.overlapping_module(centre, r, b_est, self.config.k_b)
@@ -314,9 +322,22 @@ class Learner:
             net.assign(free, module)
         else:
             net.add_exemplar(x, module)
-        self._trial.pending = _Pending(x=x, module=module, source="reflex", pa=r)
-        return Decision(r * self.config.direction_step_deg, "reflex", module,
+        self._trial.pending = _Pending(x=x, module=module, source="reflex", pa=r)  # j learns b_j only (TD)
+        return Decision(r * self.config.direction_step_deg, source, module,
                         pa_deg=r * self.config.direction_step_deg, s_deg=0.0)
+
+    def _best_neighbour(self, cls: Classification, b: float) -> int | None:
+        """The neighbouring module with the best b_m (IV.B), if b_m beats ``b`` by more than borrow_margin."""
+        if not len(cls.neighbours):
+            return None
+        m = int(cls.neighbours[np.argmax(self.net.b[cls.neighbours])])
+        return m if self.net.b[m] > b + self.config.borrow_margin else None
+
+    def _safe(self, x: np.ndarray, direction: int) -> bool:
+        """The reflexes' test (ii): the widened body can travel lookahead_m along ``direction``."""
+        cfg = self.config.reflex
+        free = corridor_free(ranges_from_situation(x, self.sensing), cfg.margin_m)
+        return bool(free[direction] >= cfg.lookahead_m)
 
     def _estimate_b(self, x: np.ndarray, obs: Observation, r: int) -> float:
         """b_f from the distance of the next location to the goal and to the obstacles in between (V.A).
@@ -364,9 +385,9 @@ class Learner:
                             sigma=stay.sigma_u)
         if net.c[j] % cfg.pa_period != 0:
             pa = int(net.pa[j])
-        else:  # the best neighbour's knowledge: pa_m of the neighbouring module with the best b_m
-            m = cls.neighbours[np.argmax(net.b[cls.neighbours])]
-            pa = int(net.pa[m])
+        else:  # the best neighbour's knowledge: pa_m of the neighbouring module with the best b_m ...
+            m = self._best_neighbour(cls, float(net.b[j]))
+            pa = int(net.pa[m if m is not None else j])  # ... if it is clearly better than j (borrow_margin)
         mu = net.mu(j, a)  # eq. 1
         sigma = self._sigma(int(net.c[j]))
         l_u = float(self.rng.normal(mu, sigma)) if sigma > 0.0 else mu  # eq. 2 (sigma = 0: l = mu)

@@ -45,7 +45,6 @@ from schemas import (
     ResetRequest,
     SafetyVerdict,
     Scan,
-    StepReport,
     TrialControl,
     WorldInfo,
 )
@@ -62,11 +61,8 @@ from services.simulator.core import (
     trial_seed,
     verdict_rejection,
 )
+from services.simulator.messages import pose_message, report_message, scan_message
 from services.simulator.world import WorldError, load_world
-
-
-def _pose(p: tuple[float, float, float]) -> Pose2D:
-    return Pose2D(x=float(p[0]), y=float(p[1]), theta_deg=float(p[2]))
 
 
 class SimulatorNode(Node):
@@ -97,12 +93,10 @@ class SimulatorNode(Node):
 
     # -- messages -------------------------------------------------------------------------------
     def _scan(self, trial: int, step: int, reading: Reading, phase: str) -> Scan:
-        return Scan(header=self.header(trial, step), phase=phase, substep=reading.substep,
-                    sonar_m=reading.sonar_m.tolist(), ir_m=reading.ir_m.tolist(), bumpers=reading.bumpers.tolist(),
-                    odom=_pose(reading.odom), turret_deg=reading.turret_deg)
+        return scan_message(reading, self.header(trial, step), phase)
 
     def _truth(self, trial: int, step: int, path_m: float, collision: bool) -> GroundTruth:
-        return GroundTruth(header=self.header(trial, step), pose=_pose(self.body.true_pose), path_m=path_m,
+        return GroundTruth(header=self.header(trial, step), pose=pose_message(self.body.true_pose), path_m=path_m,
                            collision=collision)
 
     # -- queries --------------------------------------------------------------------------------
@@ -189,10 +183,7 @@ class SimulatorNode(Node):
         settled = self.body.scan()
         self.expected_step = n + 1
         self._moving = False  # the settled scan below starts the next step: its command must be accepted
-        self.publish(T.STEP, StepReport(
-            header=self.header(t, n), travelled_m=outcome.travelled_m, commanded_m=outcome.commanded_m,
-            clearance_m=outcome.clearance_m, collision=outcome.collision, stopped=outcome.stopped,
-            retracted_m=outcome.retracted_m, substeps=outcome.substeps, odom=_pose(outcome.odom)))
+        self.publish(T.STEP, report_message(outcome, self.header(t, n)))
         self.bus.put(T.TRUTH, self._truth(t, n + 1, outcome.path_m, outcome.collision))
         self.publish(T.SCAN, self._scan(t, n + 1, settled, "settled"))
 
