@@ -45,6 +45,8 @@ SWEEP: dict[str, list] = {
     "metric_scale": [0.5, 0.65, 0.8, 0.9],
     "ir_weight": [1.0, 2.0, 4.0, 5.0],
     "neighbour_scale": [1.0, 1.5, 2.0, 2.5],
+    "borrow_margin": [0.0, 1.0, 2.0, 3.0, 4.0],
+    "grow_from_neighbours": [False, True],
     "d_max": [0.6, 0.7, 1.0],
     "goal_weight": [1.0, 2.0, 3.0],
     "field_shape": ["biweight", "linear"],
