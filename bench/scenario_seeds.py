@@ -1,0 +1,97 @@
+"""The obstacle scenario over many seeds: does the learned robot get round a new obstacle and back?
+
+``teseo run --scenario obstacle`` shows one seed. This runs the same three phases on
+:class:`teseo.local.LocalRobot` for each seed -- 15 learning trials on ``office_corridor``, 3 with the
+box of ``office_corridor_obstacle`` on the route, 3 without it again -- with one learner carried
+through, and prints each seed's last six trials (path / that world's oracle; ``!`` a step-limit
+trial, ``*`` a collision) and a summary.
+
+    .venv/bin/python bench/scenario_seeds.py [--seeds 0-9] [--set KEY=VALUE ...]
+
+``--set`` overrides a learner default as in ``bench/sweep_learner.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from multiprocessing import Pool
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+from learning_results import seeds_arg
+from sweep_learner import make_config, parse_value
+
+from services.learner.core import Feedback, Learner, Observation
+from services.simulator.core import trial_seed
+from services.simulator.oracle import oracle_length_m
+from services.simulator.world import load_world
+from teseo.experiment import OBSTACLE_WORLD
+from teseo.local import LocalRobot
+
+PHASES = (("office_corridor", 15), (OBSTACLE_WORLD, 3), ("office_corridor", 3))
+
+
+def run_seed(job: tuple[int, int, dict]) -> list[dict]:
+    """One seed's scenario; a row per trial of the last two phases."""
+    seed, max_steps, overrides = job
+    learner = Learner(make_config(overrides), np.random.default_rng(seed))
+    robots = {name: LocalRobot(name, seed=seed) for name, _ in PHASES}
+    oracles = {name: oracle_length_m(load_world(name)) for name, _ in PHASES}
+    rows, trial = [], 0
+    try:
+        for phase, (name, count) in enumerate(PHASES):
+            robot = robots[name]
+            for _ in range(count):
+                trial += 1
+                _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
+                learner.start_trial("learn")
+                feedback, n, path, collisions = None, 0, 0.0, 0
+                while True:
+                    act = n < max_steps and not (feedback is not None and feedback.goal_reached)
+                    decision = learner.observe(Observation.from_situation(situation), feedback, act).decision
+                    if decision is None:
+                        break
+                    step = robot.step(decision.direction_deg)
+                    path, collisions = path + step.truth.path_m, collisions + step.report.collision
+                    situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
+                learner.end_trial()
+                reached = bool(feedback is not None and feedback.goal_reached)
+                robot.end_trial("goal" if reached else "step_limit")
+                if phase:
+                    rows.append({"phase": phase, "ratio": path / oracles[name], "reached": reached,
+                                 "collisions": collisions})
+    finally:
+        for robot in robots.values():
+            robot.close()
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=seeds_arg, default=seeds_arg("0-9"))
+    parser.add_argument("--max-steps", type=int, default=400)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    overrides = {k: parse_value(v) for k, v in (item.split("=", 1) for item in args.set)}
+    make_config(overrides)  # fail early on an unknown key
+    with Pool(2) as pool:
+        results = pool.map(run_seed, [(s, args.max_steps, overrides) for s in args.seeds])
+    print(f"obstacle scenario, seeds {args.seeds[0]}..{args.seeds[-1]}, overrides {overrides or 'none'}")
+    print("seed  with the box (3)      without it again (3)")
+    for seed, rows in zip(args.seeds, results):
+        cells = [f"{r['ratio']:5.2f}{'!' if not r['reached'] else '*' if r['collisions'] else ' '}" for r in rows]
+        print(f"{seed:4d}  {' '.join(cells[:3])}   {' '.join(cells[3:])}")
+    box = [r for rows in results for r in rows if r["phase"] == 1]
+    back = [r for rows in results for r in rows if r["phase"] == 2]
+    print(f"with the box: {sum(r['reached'] for r in box)}/{len(box)} reached, median "
+          f"{np.median([r['ratio'] for r in box]):.2f}x; without it again: {sum(r['reached'] for r in back)}/"
+          f"{len(back)} reached, median {np.median([r['ratio'] for r in back]):.2f}x, "
+          f"{sum(r['ratio'] <= 1.15 for r in back)} within 1.15x")
+
+
+if __name__ == "__main__":
+    main()
