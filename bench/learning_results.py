@@ -25,6 +25,27 @@ from services.simulator.world import load_world
 from teseo.local import LocalRobot
 
 
+def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int) -> dict:
+    """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did."""
+    _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
+    learner.start_trial("learn")
+    feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
+    while True:
+        act = n < max_steps and not (feedback is not None and feedback.goal_reached)
+        decision = learner.observe(Observation.from_situation(situation), feedback, act).decision
+        if decision is None:
+            break
+        reflex += decision.source == "reflex"
+        step = robot.step(decision.direction_deg)
+        path += step.truth.path_m
+        collisions += step.report.collision
+        situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
+    learner.end_trial()
+    reached = bool(feedback is not None and feedback.goal_reached)
+    robot.end_trial("goal" if reached else "step_limit")
+    return {"reached": reached, "steps": n, "path_length_m": path, "collisions": collisions, "reflex_steps": reflex}
+
+
 def run_seed(args: tuple) -> list[dict]:
     """One seed's trials: ``(world, seed, trials, max_steps, noise_scale[, LearnerConfig])``; a row per trial."""
     world_name, seed, trials, max_steps, noise, *config = args
@@ -35,24 +56,8 @@ def run_seed(args: tuple) -> list[dict]:
     rows = []
     try:
         for trial in range(1, trials + 1):
-            _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
-            learner.start_trial("learn")
-            feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
-            while True:
-                act = n < max_steps and not (feedback is not None and feedback.goal_reached)
-                decision = learner.observe(Observation.from_situation(situation), feedback, act).decision
-                if decision is None:
-                    break
-                reflex += decision.source == "reflex"
-                step = robot.step(decision.direction_deg)
-                path += step.truth.path_m
-                collisions += step.report.collision
-                situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
-            learner.end_trial()
-            reached = bool(feedback is not None and feedback.goal_reached)
-            robot.end_trial("goal" if reached else "step_limit")
-            rows.append({"seed": seed, "trial": trial, "reached": reached, "steps": n, "path_length_m": path,
-                         "ratio": path / oracle, "collisions": collisions, "reflex_steps": reflex,
+            row = run_trial(robot, learner, trial, max_steps, seed)
+            rows.append({"seed": seed, "trial": trial, **row, "ratio": row["path_length_m"] / oracle,
                          **learner.counts()})
     finally:
         robot.close()

@@ -22,11 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
-from learning_results import seeds_arg
+from learning_results import run_trial, seeds_arg
 from sweep_learner import make_config, parse_value
 
-from services.learner.core import Feedback, Learner, Observation
-from services.simulator.core import trial_seed
+from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
 from teseo.experiment import OBSTACLE_WORLD
@@ -44,26 +43,11 @@ def run_seed(job: tuple[int, int, dict]) -> list[dict]:
     rows, trial = [], 0
     try:
         for phase, (name, count) in enumerate(PHASES):
-            robot = robots[name]
             for _ in range(count):
                 trial += 1
-                _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
-                learner.start_trial("learn")
-                feedback, n, path, collisions = None, 0, 0.0, 0
-                while True:
-                    act = n < max_steps and not (feedback is not None and feedback.goal_reached)
-                    decision = learner.observe(Observation.from_situation(situation), feedback, act).decision
-                    if decision is None:
-                        break
-                    step = robot.step(decision.direction_deg)
-                    path, collisions = path + step.truth.path_m, collisions + step.report.collision
-                    situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
-                learner.end_trial()
-                reached = bool(feedback is not None and feedback.goal_reached)
-                robot.end_trial("goal" if reached else "step_limit")
+                row = run_trial(robots[name], learner, trial, max_steps, seed)
                 if phase:
-                    rows.append({"phase": phase, "ratio": path / oracles[name], "reached": reached,
-                                 "collisions": collisions})
+                    rows.append({"phase": phase, "ratio": row["path_length_m"] / oracles[name], **row})
     finally:
         for robot in robots.values():
             robot.close()
