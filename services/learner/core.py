@@ -300,16 +300,17 @@ class Learner:
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
         unsafe = unsafe if unsafe is not None else self._unsafe(x, obs, remembered=True)
         r = self._reflex_direction(x, obs, unsafe)
+        b_est = self._estimate_b(x, obs, r)
         source = "reflex"
         if self.config.grow_from_neighbours and self._trial.escape_left == 0:
             # [ours] IV.B's neighbours in V.A (config.grow_from_neighbours): next to a free exemplar, a
             # neighbouring module clearly better than where the reflex's move is estimated to lead lends its
             # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
-            m = self._best_neighbour(cls, self._estimate_b(x, obs, r))
+            m = self._best_neighbour(cls, b_est)
             if m is not None and not unsafe[net.pa[m]] and self._safe(x, int(net.pa[m])):
                 r, source = int(net.pa[m]), "network"
+                b_est = self._estimate_b(x, obs, r)
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
-        b_est = self._estimate_b(x, obs, r)
         module = net.overlapping_module(centre, r, b_est, self.config.k_b)
         if module is None:
             b_f = b_est
