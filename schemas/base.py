@@ -16,8 +16,9 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt
 SCHEMA_VERSION = 1
 
 #: Robot ids are used inside key expressions (``teseo/<robot>/...``), so they
-#: must not contain ``/``, ``*``, ``$``, ``#`` or ``?``.
-ROBOT_ID_PATTERN = r"^[A-Za-z0-9_\-]{1,32}$"
+#: must not contain ``/``, ``*``, ``$``, ``#`` or ``?``; and on command lines, so they
+#: do not start with ``-`` (argparse reads ``--robot=--`` as no value at all).
+ROBOT_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_\-]{0,31}$"
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Degrees = Annotated[float, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]

@@ -34,13 +34,13 @@ log = logging.getLogger("teseo.cli")
 
 STEPPING = ("lockstep", "realtime")
 CONTROLLERS = ("teseo", "reflexes", "apf", "vfh")
-_ROBOT_ID = re.compile(r"^[A-Za-z0-9_\-]{1,32}$")  # same as schemas.base.ROBOT_ID_PATTERN
+_ROBOT_ID = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-]{0,31}$")  # schemas.base.ROBOT_ID_PATTERN (a test checks)
 
 
 # -- argument types ------------------------------------------------------------------
 def _robot_id(value: str) -> str:
     if not _ROBOT_ID.match(value):
-        raise argparse.ArgumentTypeError(f"{value!r} is not a robot id (1-32 of A-Z a-z 0-9 _ -)")
+        raise argparse.ArgumentTypeError(f"{value!r} is not a robot id (1-32 of A-Z a-z 0-9 _ -, not starting with -)")
     return value
 
 

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from schemas.base import ROBOT_ID_PATTERN
 from services.options import ServiceOptions
 from services.registry import SERVICE_NAMES, UnknownServiceError, build_service, builder_path, parse_service
 from teseo.cli import build_parser, main, options_from_args, options_to_argv
@@ -115,7 +116,7 @@ def test_unknown_service_in_run_is_an_error_before_anything_starts(capsys, monke
 
 _OPTIONS = st.builds(
     ServiceOptions,
-    robot=st.from_regex(r"[A-Za-z0-9_\-]{1,32}", fullmatch=True),
+    robot=st.from_regex(ROBOT_ID_PATTERN, fullmatch=True),
     world=st.sampled_from(["office_corridor", "worlds/my world.json", "-dash-first"]),
     seed=st.integers(min_value=0, max_value=2**63 - 1),
     stepping=st.sampled_from(["lockstep", "realtime"]),
@@ -127,6 +128,16 @@ _OPTIONS = st.builds(
     extra=st.dictionaries(st.from_regex(r"[a-z_]{1,8}", fullmatch=True), st.text(max_size=8).filter(
         lambda v: "\x00" not in v), max_size=3),
 )
+
+
+def test_the_cli_checks_robot_ids_as_the_schemas_do():
+    from teseo.cli import _ROBOT_ID
+    assert _ROBOT_ID.pattern == ROBOT_ID_PATTERN
+    assert re.match(ROBOT_ID_PATTERN, "--") is None  # argparse would read --robot=-- as no value at all
+    for bad in ("-r1", "", "r/1", "x" * 33):
+        assert re.match(ROBOT_ID_PATTERN, bad) is None
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["service", "sensing", f"--robot={bad}"])
 
 
 @settings(max_examples=60, deadline=None)
