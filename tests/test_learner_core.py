@@ -422,6 +422,20 @@ def test_not_improved_counts_every_use_that_is_no_reward_but_narrows_only_on_a_p
     assert (net.c[j], net.d[j]) == (1, 0.5)
 
 
+def test_learner_settings_come_from_the_services_extra_options():
+    c = LearnerConfig.from_extra({"learner.borrow_margin": "0", "learner.reflex.margin_m": "0.2",
+                                  "learner.backward_eta": "null", "learner.inherit_b": "true", "sim.x": "1"})
+    assert (c.borrow_margin, c.reflex.margin_m, c.backward_eta, c.inherit_b) == (0, 0.2, None, True)
+    assert LearnerConfig.from_extra({}) == LearnerConfig()
+    with pytest.raises(ValueError, match="unknown learner setting 'learner.bowrow_margin'; known: .*borrow_margin"):
+        LearnerConfig.from_extra({"learner.bowrow_margin": "0"})
+    with pytest.raises(ValueError, match="unknown learner setting 'learner.reflex.nope'"):
+        LearnerConfig.from_extra({"learner.reflex.nope": "0"})
+    for key, raw in (("learner.k_z", "abc"), ("learner.escape_steps", "2.5"), ("learner.inherit_b", "1")):
+        with pytest.raises(ValueError, match="needs a value like"):
+            LearnerConfig.from_extra({key: raw})
+
+
 def test_a_misspelt_choice_in_the_config_is_refused():
     with pytest.raises(ValueError, match="c_counts"):
         dataclasses.replace(HAND, c_counts="penalties")

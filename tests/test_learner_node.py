@@ -129,3 +129,11 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
 
     node = LearnerNode(_NullBus(), ServiceOptions(checkpoint_dir=str(tmp_path), resume=True))
     assert node.core.net.n_modules == 1 and node.core.net.b[0] == -4.0
+
+
+def test_the_learner_service_takes_its_settings_from_the_extra_options():
+    class _NullBus:
+        robot = "r1"
+
+    node = LearnerNode(_NullBus(), ServiceOptions(extra={"learner.borrow_margin": "1.5", "sensing.goal_scale_m": "5"}))
+    assert node.core.config.borrow_margin == 1.5

@@ -12,7 +12,19 @@ over the 40 components divided by ``metric_scale``.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, field
+
+
+def _same_kind(value, default) -> bool:
+    """A setting's value is of its default's kind: a bool, a number (int or float), a string, or None."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, (int, float)):
+        return isinstance(value, (int, float)) and (isinstance(default, float) or isinstance(value, int))
+    if default is None:
+        return value is None or isinstance(value, (int, float))
+    return type(value) is type(default)
 
 
 @dataclass(frozen=True)
@@ -203,6 +215,31 @@ class LearnerConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_extra(cls, extra: dict[str, str], prefix: str = "learner.") -> LearnerConfig:
+        """Overrides from ``ServiceOptions.extra``: ``learner.<field>=<value>`` and ``learner.reflex.<field>=...``
+        (e.g. ``teseo run --extra learner.borrow_margin=0``); values are JSON (numbers, true, null) or text.
+        An unknown field is an error naming the known ones."""
+        default = cls().to_dict()
+        changes: dict = {"reflex": {}}
+        for key, raw in extra.items():
+            if not key.startswith(prefix):
+                continue
+            name = key[len(prefix):]
+            section, known = (changes["reflex"], default["reflex"]) if name.startswith("reflex.") else (changes, default)
+            name = name.removeprefix("reflex.")
+            if name not in known or name == "reflex":
+                names = ", ".join(sorted(set(known) - {"reflex"}))
+                raise ValueError(f"unknown learner setting {key!r}; known: {names}")
+            try:
+                value = json.loads(raw)
+            except json.JSONDecodeError:
+                value = raw
+            if not _same_kind(value, known[name]) and not (name == "backward_eta" and value is None):
+                raise ValueError(f"learner setting {key!r} needs a value like {known[name]!r}, not {raw!r}")
+            section[name] = value
+        return cls.from_dict({**default, **changes, "reflex": {**default["reflex"], **changes["reflex"]}})
 
     @classmethod
     def from_dict(cls, data: dict) -> LearnerConfig:

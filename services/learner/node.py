@@ -39,7 +39,8 @@ class LearnerNode(StepNode):
 
     def __init__(self, bus: Bus, options: ServiceOptions, config: LearnerConfig | None = None):
         super().__init__(bus)
-        self.core = Learner(config or LearnerConfig(), np.random.default_rng(options.seed))
+        config = config if config is not None else LearnerConfig.from_extra(options.extra)
+        self.core = Learner(config, np.random.default_rng(options.seed))
         self.mode = "learn"
         self.checkpoint_dir = Path(options.checkpoint_dir) if options.checkpoint_dir else None
         if options.resume:
