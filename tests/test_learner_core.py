@@ -517,6 +517,17 @@ def test_a_network_action_along_a_remembered_bump_is_handed_to_the_reflexes():
     assert out.decision.source == "reflex" and out.grew and round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
 
 
+def test_the_greedy_policy_keeps_off_a_remembered_bump_too_without_growing():
+    reflex = dataclasses.replace(HAND.reflex, remember_bumps=True, bump_memory_steps=0)
+    learner, net, x, _x_next, j, _i = two_modules(dataclasses.replace(HAND, reflex=reflex))
+    net.add_free_exemplar(x + 0.01, float(net.d[j]), bump=0)
+    before = net.n_exemplars
+    learner.start_trial("greedy")
+    out = learner.observe(Observation(x, 5.0, 0.0))
+    assert out.decision.source == "reflex" and not out.grew and net.n_exemplars == before
+    assert round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
+
+
 def test_goal_reached_updates_b_along_the_path_backwards():
     learner = Learner(HAND, np.random.default_rng(0))
     net = learner.net

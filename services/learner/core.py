@@ -234,14 +234,13 @@ class Learner:
                 decision, grew = self._reflex_step(x, obs, cls)
             else:
                 decision = self._network_action(x, cls)
-                if self.learning and self.config.reflex.remember_bumps:
+                if self.config.reflex.remember_bumps:
                     unsafe = self._unsafe(x, obs, remembered=True)
                     if unsafe[round(decision.direction_deg / self.config.direction_step_deg) % len(unsafe)]:
                         # [ours] the network's move collided before here (this trial nearby, or any trial
                         # from a situation a bump's exemplar contains): the reflexes, which know the bump,
-                        # take this step, and the network grows here
-                        decision = self._reflex(x, obs, Classification.none(cls.activations), unsafe)
-                        grew = True
+                        # take this step, and the network grows here (in greedy mode it does not)
+                        decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe)
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
         else:
@@ -287,10 +286,10 @@ class Learner:
     def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification,
                      unsafe: np.ndarray | None = None) -> tuple[Decision, bool]:
         """The reflexes act, and if learning the network grows (V.A); in greedy mode the reflex alone (its
-        collision memory still works): no module, nothing learned."""
+        bump memories still work): no module, nothing learned."""
         if self.learning:
             return self._reflex(x, obs, cls, unsafe), True
-        direction = self._reflex_direction(x, obs, unsafe)
+        direction = self._reflex_direction(x, obs, unsafe if unsafe is not None else self._unsafe(x, obs, True))
         self._trial.pending = _Pending(x=x, module=-1, source="reflex", pa=direction)
         return Decision(direction * self.config.direction_step_deg, "reflex", None), False
 
