@@ -18,8 +18,6 @@ docs/learner.md quotes the table this prints.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import sys
 from multiprocessing import Pool
 from pathlib import Path
@@ -31,6 +29,7 @@ import learning_results
 import numpy as np
 
 from services.learner.config import LearnerConfig
+from services.learner.config import parse_setting as parse_value
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
 
@@ -60,17 +59,7 @@ SWEEP: dict[str, list] = {
 
 
 def make_config(overrides: dict) -> LearnerConfig:
-    base = LearnerConfig()
-    reflex = {k[7:]: v for k, v in overrides.items() if k.startswith("reflex.")}
-    learner = {k: v for k, v in overrides.items() if not k.startswith("reflex.")}
-    return dataclasses.replace(base, **learner, reflex=dataclasses.replace(base.reflex, **reflex))
-
-
-def parse_value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+    return LearnerConfig().with_overrides(overrides)
 
 
 def run_seed(job: tuple[dict, str, int, int, int, float]) -> list[dict]:

@@ -333,11 +333,13 @@ class Learner:
         m = int(cls.neighbours[np.argmax(self.net.b[cls.neighbours])])
         return m if self.net.b[m] > b + self.config.borrow_margin else None
 
+    def _free(self, x: np.ndarray) -> np.ndarray:
+        """How far (m) the body widened by the reflexes' margin can travel along each of the 16 directions."""
+        return corridor_free(ranges_from_situation(x, self.sensing), self.config.reflex.margin_m)
+
     def _safe(self, x: np.ndarray, direction: int) -> bool:
         """The reflexes' test (ii): the widened body can travel lookahead_m along ``direction``."""
-        cfg = self.config.reflex
-        free = corridor_free(ranges_from_situation(x, self.sensing), cfg.margin_m)
-        return bool(free[direction] >= cfg.lookahead_m)
+        return bool(self._free(x)[direction] >= self.config.reflex.lookahead_m)
 
     def _estimate_b(self, x: np.ndarray, obs: Observation, r: int) -> float:
         """b_f from the distance of the next location to the goal and to the obstacles in between (V.A).
@@ -352,7 +354,7 @@ class Learner:
         theta = math.radians(r * cfg.direction_step_deg)
         d = obs.goal_distance_m
         d_next = math.sqrt(max(d * d + step * step - 2.0 * d * step * math.cos(theta), 0.0))
-        free = float(corridor_free(ranges_from_situation(x, self.sensing), cfg.reflex.margin_m)[0])
+        free = float(self._free(x)[0])
         blocked = max(0.0, min(d_next, cfg.obstacle_range_m) - free)
         return -(cfg.step_cost * d_next + cfg.obstacle_cost * blocked) / step
 
