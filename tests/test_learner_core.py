@@ -436,6 +436,13 @@ def test_learner_settings_come_from_the_services_extra_options():
             LearnerConfig.from_extra({key: raw})
 
 
+def test_a_nullable_setting_that_is_none_can_be_given_a_number_again():
+    unset = LearnerConfig(backward_eta=None)
+    assert unset.with_overrides({"backward_eta": 0.5}).backward_eta == 0.5
+    with pytest.raises(ValueError, match="needs a value like"):
+        unset.with_overrides({"backward_eta": "fast"})
+
+
 def test_a_misspelt_choice_in_the_config_is_refused():
     with pytest.raises(ValueError, match="c_counts"):
         dataclasses.replace(HAND, c_counts="penalties")

@@ -17,7 +17,9 @@ from dataclasses import asdict, dataclass, field, fields
 
 
 def _same_kind(value, default) -> bool:
-    """A setting's value is of its default's kind: a bool, a number (an int where the default is one), a string."""
+    """A setting's value is of its current value's kind: a bool, a number (an int where that is one), a string."""
+    if default is None:  # a nullable number now unset (``backward_eta: float | None``): a number sets it again
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(default, bool) or isinstance(value, bool):
         return isinstance(value, bool) and isinstance(default, bool)
     if isinstance(default, (int, float)):
