@@ -187,6 +187,11 @@ class LearnerEvent(StrictModel):
     opportunity: Literal["", "within_expectations", "rather_badly"] = ""
     reward: bool | None = None
     unexperienced: bool = False  # VI.A: the reflexes acted and the network grew
+    #: why this source chose: "unexperienced" (no module classifies, V.A), "grown_from_neighbour" (V.A with a
+    #: neighbouring module's pa), "loop_escape", "remembered_bump" (the network's move went along one),
+    #: "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering the region)
+    reason: Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "own",
+                    "borrowed", "stay"] = ""
     goal_update: bool = False  # VI.D: the backward update of the b_j along the path ran
     modules: Count = 0
     exemplars: Count = 0

@@ -227,6 +227,7 @@ class TrialBook:
         for key in ("pa_deg", "s_deg", "mu", "sigma"):
             rec[key] = _opt(getattr(decided, key)) if decided else None
         rec["unexperienced"] = decided.unexperienced if decided else None
+        rec["reason"] = decided.reason if decided else None
         rec["modules"] = decided.modules if decided else None
         rec["exemplars"] = decided.exemplars if decided else None
         rec["free_exemplars"] = decided.free_exemplars if decided else None

@@ -281,7 +281,7 @@ def test_a_refused_reset_stops_the_run_with_the_body_s_reason(stand_ins):
 TRIAL_KEYS = {"trial", "reached", "steps", "path_length_m", "oracle_length_m", "collisions", "emergency_stops",
               "reflex_steps", "modules", "exemplars", "min_clearance_m", "wall_s", "seed", "world", "controller"}
 STEP_KEYS = {"trial", "step", "source", "module", "pa_deg", "s_deg", "mu", "sigma", "z", "b_j", "b_i", "delta",
-             "opportunity", "unexperienced", "goal_update", "modules", "exemplars"}
+             "opportunity", "unexperienced", "reason", "goal_update", "modules", "exemplars"}
 
 
 @pytest.fixture(scope="module")
@@ -301,6 +301,9 @@ def test_a_short_run_writes_every_output_with_its_keys(short_run):
     steps = read_jsonl(out / "steps.jsonl")
     assert len(steps) == sum(t["steps"] for t in trials)
     assert all(STEP_KEYS <= set(s) for s in steps)
+    reflex, network = {"unexperienced", "loop_escape", "remembered_bump"}, {"own", "borrowed", "stay", "grown_from_neighbour"}
+    assert all(s["reason"] in (reflex if s["source"] == "reflex" else network) for s in steps)
+    assert steps[0]["reason"] == "unexperienced"  # nothing learned yet
     for t in trials:
         rows = read_trajectory(out / "trajectories" / f"trial_{t['trial']:03d}.csv")
         assert [r["step"] for r in rows] == list(range(t["steps"] + 1))

@@ -128,6 +128,7 @@ def test_pa_is_borrowed_only_from_a_neighbour_better_by_more_than_the_borrow_mar
     learner.config = dataclasses.replace(HAND, borrow_margin=margin)
     decision = learner.observe(open_obs(x)).decision
     assert decision.module == 0 and decision.pa_deg == pytest.approx(expected_pa * 22.5)
+    assert decision.reason == ("borrowed" if expected_pa == 14 else "own")
 
 
 def _unexperienced_next_to(pa_m: int, b_m: float, margin: float, ranges_m=5.0):
@@ -152,6 +153,7 @@ def test_no_neighbour_lends_its_pa_where_no_exemplar_is_active():
     learner.start_trial()
     out = learner.observe(open_obs(x, dist=5.0))
     assert out.grew and out.decision.source == "reflex" and out.decision.direction_deg == 0.0
+    assert out.decision.reason == "unexperienced"
 
 
 def test_next_to_a_free_exemplar_growth_takes_a_clearly_better_neighbours_safe_pa():
@@ -160,6 +162,7 @@ def test_next_to_a_free_exemplar_growth_takes_a_clearly_better_neighbours_safe_p
     assert out.grew and out.decision.source == "network" and out.decision.direction_deg == pytest.approx(45.0)
     j = out.decision.module
     assert j != m and learner.net.pa[j] == 2 and learner.net.n_free == 0  # the free exemplar, pa borrowed
+    assert out.decision.reason == "grown_from_neighbour"
     _, out, _ = _unexperienced_next_to(pa_m=2, b_m=-1.0, margin=5.0)  # not better by more than the margin
     assert out.decision.source == "reflex" and out.decision.direction_deg == 0.0
 
@@ -522,6 +525,7 @@ def test_a_network_action_along_a_remembered_bump_is_handed_to_the_reflexes():
     learner.start_trial()
     out = learner.observe(Observation(x, 5.0, 0.0))  # j classifies x and would go straight (pa 0)
     assert out.decision.source == "reflex" and out.grew and round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
+    assert out.decision.reason == "remembered_bump"
 
 
 def test_the_greedy_policy_keeps_off_a_remembered_bump_too_without_growing():
@@ -532,6 +536,7 @@ def test_the_greedy_policy_keeps_off_a_remembered_bump_too_without_growing():
     learner.start_trial("greedy")
     out = learner.observe(Observation(x, 5.0, 0.0))
     assert out.decision.source == "reflex" and not out.grew and net.n_exemplars == before
+    assert out.decision.reason == "remembered_bump"
     assert round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
 
 
@@ -719,10 +724,11 @@ def test_a_loop_hands_control_to_the_reflexes_for_a_few_steps():
     sources, fb = [], None
     for px, py in poses:
         obs = Observation(x, 5.0, 0.0, odom=(px, py, 0.0))
-        sources.append(learner.observe(obs, fb).decision.source)
+        d = learner.observe(obs, fb).decision
+        sources.append((d.source, d.reason))
         fb = Feedback(-0.2)
     # the situation is always module j's, but at the 5th step the robot is back where it started
-    assert sources == ["network"] * 4 + ["reflex", "reflex", "network"]
+    assert sources == [("network", "own")] * 4 + [("reflex", "loop_escape")] * 2 + [("network", "own")]
 
 
 # ------------------------------------------------------------------ invariants and determinism

@@ -80,6 +80,10 @@ class Decision:
     s_deg: float | None = None
     mu: float | None = None
     sigma: float | None = None
+    #: why this source: "unexperienced" (no module classifies: V.A), "grown_from_neighbour" (V.A with a
+    #: neighbour's pa), "loop_escape", "remembered_bump" (the network's move went along one), "own" (pa_j),
+    #: "borrowed" (a neighbour's pa, IV.B) or "stay" (the pa chosen on entering the region)
+    reason: str = ""
 
 
 @dataclass
@@ -194,7 +198,7 @@ class Learner:
             else:
                 cls = self.net.classify(x)
                 if cls.winner is None and act and self.learning:
-                    decision = self._reflex(x, obs, cls)  # VI.A happens first: it defines module i
+                    decision = self._reflex(x, obs, cls, reason="unexperienced")  # VI.A first: it defines i
                     grew = True
                     i = decision.module
                 elif cls.winner is None:
@@ -225,13 +229,13 @@ class Learner:
         if act and decision is None and self.learning and trial.escape_left > 0:
             # [ours] the robot came back where it was: the reflexes take over for a few steps, whatever
             # the modules say here (the network grows, as for unexperienced situations)
-            decision, grew = self._reflex_step(x, obs, Classification.none())
+            decision, grew = self._reflex_step(x, obs, Classification.none(), reason="loop_escape")
         if decision is not None and decision.source == "reflex" and trial.escape_left > 0:
             trial.escape_left -= 1  # a reflex step, here or for an unexperienced situation (VI.A above)
         if act and decision is None:
             cls = self.net.classify(x)
             if cls.winner is None:
-                decision, grew = self._reflex_step(x, obs, cls)
+                decision, grew = self._reflex_step(x, obs, cls, reason="unexperienced")
             else:
                 decision = self._network_action(x, cls)
                 if self.config.reflex.remember_bumps:
@@ -240,7 +244,8 @@ class Learner:
                         # [ours] the network's move collided before here (this trial nearby, or any trial
                         # from a situation a bump's exemplar contains): the reflexes, which know the bump,
                         # take this step, and the network grows here (in greedy mode it does not)
-                        decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe)
+                        decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe,
+                                                           reason="remembered_bump")
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
         else:
@@ -284,16 +289,17 @@ class Learner:
                              self._trial.goal_turn, unsafe, obs.goal_distance_m)
 
     def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification,
-                     unsafe: np.ndarray | None = None) -> tuple[Decision, bool]:
+                     unsafe: np.ndarray | None = None, reason: str = "unexperienced") -> tuple[Decision, bool]:
         """The reflexes act, and if learning the network grows (V.A); in greedy mode the reflex alone (its
         bump memories still work): no module, nothing learned."""
         if self.learning:
-            return self._reflex(x, obs, cls, unsafe), True
+            return self._reflex(x, obs, cls, unsafe, reason), True
         direction = self._reflex_direction(x, obs, unsafe if unsafe is not None else self._unsafe(x, obs, True))
         self._trial.pending = _Pending(x=x, module=-1, source="reflex", pa=direction)
-        return Decision(direction * self.config.direction_step_deg, "reflex", None), False
+        return Decision(direction * self.config.direction_step_deg, "reflex", None, reason=reason), False
 
-    def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None) -> Decision:
+    def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None,
+                reason: str = "unexperienced") -> Decision:
         """The reflexes get control and the situation becomes an exemplar (V.A); ``unsafe``, if known."""
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
@@ -307,7 +313,7 @@ class Learner:
             # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
             m = self._best_neighbour(cls, b_est)
             if m is not None and not unsafe[net.pa[m]] and self._safe(x, int(net.pa[m])):
-                r, source = int(net.pa[m]), "network"
+                r, source, reason = int(net.pa[m]), "network", "grown_from_neighbour"
                 b_est = self._estimate_b(x, obs, r)
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
         module = net.overlapping_module(centre, r, b_est, self.config.k_b)
@@ -324,7 +330,7 @@ class Learner:
             net.add_exemplar(x, module)
         self._trial.pending = _Pending(x=x, module=module, source="reflex", pa=r)  # j learns b_j only (TD)
         return Decision(r * self.config.direction_step_deg, source, module,
-                        pa_deg=r * self.config.direction_step_deg, s_deg=0.0)
+                        pa_deg=r * self.config.direction_step_deg, s_deg=0.0, reason=reason)
 
     def _best_neighbour(self, cls: Classification, b: float) -> int | None:
         """The neighbouring module with the best b_m (IV.B), if b_m beats ``b`` by more than borrow_margin."""
@@ -374,7 +380,8 @@ class Learner:
             s_u = float(np.clip(mu, -1.0, 1.0))
             self._trial.pending = _Pending(x=x, module=-1, source="network", pa=pa, s_u=s_u)  # nothing to learn
             return Decision(pa * cfg.direction_step_deg + s_u * cfg.s_max_deg, "network", j,
-                            pa_deg=pa * cfg.direction_step_deg, s_deg=s_u * cfg.s_max_deg, mu=mu, sigma=0.0)
+                            pa_deg=pa * cfg.direction_step_deg, s_deg=s_u * cfg.s_max_deg, mu=mu, sigma=0.0,
+                            reason="own")
         stay = self._trial.stay
         if cfg.explore_per_visit and stay is not None and stay.module == j:
             # [ours] still in the region entered with ``stay``: the same pa and the same draw of eq. 2's
@@ -384,7 +391,7 @@ class Learner:
             self._trial.pending = replace(stay, s_u=s_u)
             return Decision(stay.pa * cfg.direction_step_deg + s_u * cfg.s_max_deg, "network", j,
                             pa_deg=stay.pa * cfg.direction_step_deg, s_deg=s_u * cfg.s_max_deg, mu=mu,
-                            sigma=stay.sigma_u)
+                            sigma=stay.sigma_u, reason="stay")
         if net.c[j] % cfg.pa_period != 0:
             pa = int(net.pa[j])
         else:  # the best neighbour's knowledge: pa_m of the neighbouring module with the best b_m ...
@@ -397,7 +404,8 @@ class Learner:
         self._trial.pending = _Pending(x=x, module=j, source="network", a=a.copy(), l_u=l_u, mu_u=mu,
                                        sigma_u=sigma, pa=pa, s_u=s_u)
         return Decision(pa * cfg.direction_step_deg + s_u * cfg.s_max_deg, "network", j,
-                        pa_deg=pa * cfg.direction_step_deg, s_deg=s_u * cfg.s_max_deg, mu=mu, sigma=sigma)
+                        pa_deg=pa * cfg.direction_step_deg, s_deg=s_u * cfg.s_max_deg, mu=mu, sigma=sigma,
+                        reason="own" if pa == net.pa[j] else "borrowed")
 
     def _direction_index(self, pending: _Pending) -> int:
         """Nearest of the 16 directions to the action that was taken (for the collision memory)."""

@@ -70,6 +70,7 @@ class LearnerNode(StepNode):
             mu=decision.mu if decision else None, sigma=decision.sigma if decision else None,
             z=learning.z, b_j=learning.b_j, b_i=learning.b_i, delta=learning.delta,
             opportunity=learning.opportunity, reward=learning.reward, unexperienced=outcome.grew,
+            reason=decision.reason if decision else "",
             goal_update=outcome.goal_update, **self.core.counts()))
         every = self.core.config.checkpoint_every_steps
         if every and n > 0 and n % every == 0:
