@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+from collections.abc import Callable
 from multiprocessing import Pool
 
 import numpy as np
@@ -25,8 +26,10 @@ from services.simulator.world import load_world
 from teseo.local import LocalRobot
 
 
-def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int) -> dict:
-    """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did."""
+def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int,
+              on_step: Callable | None = None) -> dict:
+    """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did.
+    ``on_step(decision, step)``, if given, sees every step (bench/late_trials.py)."""
     _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
     learner.start_trial("learn")
     feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
@@ -37,6 +40,8 @@ def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, s
             break
         reflex += decision.source == "reflex"
         step = robot.step(decision.direction_deg)
+        if on_step is not None:
+            on_step(decision, step)
         path += step.truth.path_m
         collisions += step.report.collision
         situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1

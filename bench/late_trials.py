@@ -1,0 +1,114 @@
+"""Why late trials miss: the diagnosis of issue 6's unmet bar, rerunnable.
+
+Runs TESEO exactly as ``bench/learning_results.py`` does (same cores, seeds and per-trial seeds) on
+``office_corridor`` and looks at the last ``--late`` trials of every seed: how many are longer than
+1.15x the oracle, how many of those drove into the dead-end strip east of the doorway (below the
+corridor wall, toward the alcove) and which rule chose the step that entered it (``Decision.reason``:
+a reflex in an ``unexperienced`` situation, the module's ``own`` pa, a ``borrowed`` one, a
+``loop_escape``, ...), which rule chose each colliding step, and the reflexes' share of the steps in
+each part of the world over the second half of the trials.
+
+    .venv/bin/python bench/late_trials.py --seeds 0-59 --trials 10 [--late 3] [--set KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from multiprocessing import Pool
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import learning_results
+import numpy as np
+
+from services.learner.config import LearnerConfig, parse_setting
+from services.learner.core import Learner
+from services.simulator.oracle import oracle_length_m
+from services.simulator.world import load_world
+from teseo.local import LocalRobot
+
+WORLD = "office_corridor"  # the zones below are drawn on its map (docs/img/office_corridor.png)
+
+
+def zone(x: float, y: float) -> str:
+    """Where a true position is: the office, below the doorway, the strip and alcove east of it, the corridor."""
+    if y > 4.0:
+        return "corridor"
+    if x > 3.9 and y > 1.8:
+        return "strip"  # east of the doorway's approach, toward the dead-end alcove
+    if y > 3.3:
+        return "doorway"
+    return "office"
+
+
+def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
+    """One seed's trials; per trial its ratio, the reasons of the strip entry and of each collision, and zones."""
+    seed, trials, max_steps, late, overrides = job
+    world = load_world(WORLD)
+    oracle = oracle_length_m(world)
+    robot = LocalRobot(world, seed=seed)
+    learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
+    rows = []
+    try:
+        for trial in range(1, trials + 1):
+            seen: dict = {"strip": None, "collisions": [], "zones": Counter()}
+            def on_step(decision, step, seen=seen):
+                p = step.truth.pose
+                seen["zones"][(zone(p.x, p.y), decision.source)] += 1
+                if seen["strip"] is None and zone(p.x, p.y) == "strip":
+                    seen["strip"] = decision.reason
+                if step.report.collision:
+                    seen["collisions"].append(decision.reason)
+
+            row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step)
+            rows.append({"seed": seed, "trial": trial, "ratio": row["path_length_m"] / oracle,
+                         "reached": row["reached"], "late": trial > trials - late, **seen})
+    finally:
+        robot.close()
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-59"))
+    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
+    parser.add_argument("--max-steps", type=int, default=400)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a learner setting for every run (reflex.<key> for the reflexes)")
+    args = parser.parse_args()
+    overrides = {k: parse_setting(v) for k, v in (item.split("=", 1) for item in args.set)}
+    LearnerConfig().with_overrides(overrides)  # an unknown key fails here, not in a worker
+    jobs = [(s, args.trials, args.max_steps, args.late, overrides) for s in args.seeds]
+    with Pool(args.workers) as pool:
+        rows = [r for seed_rows in pool.map(run_seed, jobs) for r in seed_rows]
+    late = [r for r in rows if r["late"]]
+    bad = [r for r in late if r["ratio"] > 1.15 or not r["reached"]]
+    strip = [r for r in bad if r["strip"]]
+    print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, trials {args.trials - args.late + 1}-{args.trials} "
+          f"of {args.trials}, overrides {overrides or 'none'}")
+    print(f"late trials {len(late)}; longer than 1.15x the oracle (or step limit): {len(bad)}")
+    print(f"  of those, into the strip east of the doorway: {len(strip)}; the entering step chosen by: "
+          + ", ".join(f"{k} {v}" for k, v in Counter(r["strip"] for r in strip).most_common()))
+    others = sorted(round(r["ratio"], 2) for r in bad if not r["strip"])
+    print(f"  the others: {len(others)}, ratios {others}")
+    print(f"  late trials within 1.15x that entered the strip: {sum(1 for r in late if r['strip'] and r not in bad)}")
+    collided = Counter(reason for r in late for reason in r["collisions"])
+    print(f"collisions in the late trials: {sum(collided.values())}, chosen by: "
+          + ", ".join(f"{k} {v}" for k, v in collided.most_common()))
+    second = Counter()
+    for r in rows:
+        if r["trial"] > args.trials // 2:
+            second.update(r["zones"])
+    print(f"reflex share of the steps in trials {args.trials // 2 + 1}-{args.trials}, by where the step ended:")
+    for name in ("office", "doorway", "strip", "corridor"):
+        reflex, total = second[(name, "reflex")], second[(name, "reflex")] + second[(name, "network")]
+        print(f"  {name:9s} {reflex:5d} / {total:5d}  {reflex / max(total, 1):4.0%}")
+
+
+if __name__ == "__main__":
+    main()
