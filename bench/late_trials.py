@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import learning_results
 import numpy as np
 
-from services.learner.config import LearnerConfig, parse_setting
+from services.learner.config import LearnerConfig
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
@@ -78,10 +78,9 @@ def main() -> None:
     parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="a learner setting for every run (reflex.<key> for the reflexes)")
+    learning_results.add_set_argument(parser)
     args = parser.parse_args()
-    overrides = {k: parse_setting(v) for k, v in (item.split("=", 1) for item in args.set)}
+    overrides = dict(args.set)
     LearnerConfig().with_overrides(overrides)  # an unknown key fails here, not in a worker
     jobs = [(s, args.trials, args.max_steps, args.late, overrides) for s in args.seeds]
     with Pool(args.workers) as pool:

@@ -19,6 +19,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
+from runtime.settings import parse_setting
 from services.learner.core import Feedback, Learner, Observation
 from services.simulator.core import trial_seed
 from services.simulator.oracle import oracle_length_m
@@ -84,6 +85,20 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--noise-scale", type=float, default=1.0)
     parser.add_argument("--workers", type=int, default=2)
+
+
+def _setting(text: str) -> tuple[str, object]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE")
+    return key, parse_setting(raw)
+
+
+def add_set_argument(parser: argparse.ArgumentParser) -> None:
+    """``--set KEY=VALUE`` (repeatable): a learner setting for every run (``reflex.<key>`` for the reflexes);
+    ``dict(args.set)`` is then the overrides for ``LearnerConfig.with_overrides``."""
+    parser.add_argument("--set", type=_setting, action="append", default=[], metavar="KEY=VALUE",
+                        help="a learner setting for every run (reflex.<key> for the reflexes)")
 
 
 def main() -> None:

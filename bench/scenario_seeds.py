@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
-from learning_results import run_trial, seeds_arg
-from sweep_learner import make_config, parse_value
+from learning_results import add_set_argument, run_trial, seeds_arg
+from sweep_learner import make_config
 
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
@@ -58,9 +58,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=seeds_arg, default=seeds_arg("0-9"))
     parser.add_argument("--max-steps", type=int, default=400)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_set_argument(parser)
     args = parser.parse_args()
-    overrides = {k: parse_value(v) for k, v in (item.split("=", 1) for item in args.set)}
+    overrides = dict(args.set)
     make_config(overrides)  # fail early on an unknown key
     with Pool(2) as pool:
         results = pool.map(run_seed, [(s, args.max_steps, overrides) for s in args.seeds])

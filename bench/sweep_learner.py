@@ -29,7 +29,6 @@ import learning_results
 import numpy as np
 
 from services.learner.config import LearnerConfig
-from services.learner.config import parse_setting as parse_value
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
 
@@ -85,10 +84,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     learning_results.add_run_arguments(parser)
     parser.add_argument("--only", default=",".join(SWEEP), help="constants to sweep (comma list, or 'none')")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a default for every run (reflex.<key> for the reflexes)")
+    learning_results.add_set_argument(parser)
     args = parser.parse_args()
-    base = {k: parse_value(v) for k, v in (item.split("=", 1) for item in args.set)}
+    base = dict(args.set)
     make_config(base)  # fail early on an unknown key
     names = [] if args.only == "none" else [n for n in args.only.split(",") if n]
     configs = [("defaults" if not base else "set", None, dict(base))]

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
+from runtime import settings
 from schemas import Header, Reinforcement, Situation, StepReport, TrialControl
 from services.robot import NOMAD
 
@@ -64,8 +65,8 @@ class EvaluatorConfig:
 
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "evaluator.") -> EvaluatorConfig:
-        """Overrides from ``ServiceOptions.extra`` (e.g. ``evaluator.stop_cost=0.8``)."""
-        return cls(**{f.name: float(extra[prefix + f.name]) for f in fields(cls) if prefix + f.name in extra})
+        """Overrides from ``ServiceOptions.extra`` (e.g. ``evaluator.stop_cost=0.8``; runtime/settings.py)."""
+        return settings.from_extra(cls(), extra, prefix, "evaluator")
 
 
 def cost_terms(report: StepReport, config: EvaluatorConfig = EvaluatorConfig()) -> dict[str, float]:

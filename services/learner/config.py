@@ -12,32 +12,9 @@ over the 40 components divided by ``metric_scale``.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
-
-def _same_kind(value, default) -> bool:
-    """A setting's value is of its current value's kind: a bool, a number (an int where that is one), a string."""
-    if default is None:  # a nullable number now unset (``backward_eta: float | None``): a number sets it again
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if isinstance(default, bool) or isinstance(value, bool):
-        return isinstance(value, bool) and isinstance(default, bool)
-    if isinstance(default, (int, float)):
-        return isinstance(value, (int, float)) and (isinstance(default, float) or isinstance(value, int))
-    return type(value) is type(default)
-
-
-def parse_setting(text: str):
-    """A setting's value as written on a command line: JSON (``0.5``, ``true``, ``null``), else the text."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _nullable(cls) -> set[str]:
-    """The fields of a config dataclass whose annotation admits None (``float | None``)."""
-    return {f.name for f in fields(cls) if "None" in str(f.type)}
+from runtime import settings
 
 
 @dataclass(frozen=True)
@@ -230,30 +207,16 @@ class LearnerConfig:
         return asdict(self)
 
     def with_overrides(self, overrides: dict, prefix: str = "") -> LearnerConfig:
-        """This configuration with ``{"<field>": value, "reflex.<field>": value}`` applied. An unknown field, or
-        a value not of the default's kind (None only where the field admits it), is an error naming the known
-        ones and the key as written (``prefix`` + key)."""
-        current = self.to_dict()
-        changes: dict = {"reflex": {}}
-        for key, value in overrides.items():
-            nested = key.startswith("reflex.")
-            section, known = (changes["reflex"], current["reflex"]) if nested else (changes, current)
-            name = key.removeprefix("reflex.")
-            if name not in known or name == "reflex":
-                names = ", ".join(sorted(set(known) - {"reflex"}))
-                raise ValueError(f"unknown learner setting {prefix + key!r}; known: {names}")
-            if not _same_kind(value, known[name]) and not (value is None and name in _nullable(
-                    ReflexConfig if nested else LearnerConfig)):
-                raise ValueError(f"learner setting {prefix + key!r} needs a value like {known[name]!r}, not {value!r}")
-            section[name] = value
-        return self.from_dict({**current, **changes, "reflex": {**current["reflex"], **changes["reflex"]}})
+        """This configuration with ``{"<field>": value, "reflex.<field>": value}`` applied
+        (:func:`runtime.settings.with_settings`: an unknown field or a value of the wrong kind is an error
+        naming the known ones and the key as written, ``prefix`` + key)."""
+        return settings.with_settings(self, overrides, "learner", prefix)
 
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "learner.") -> LearnerConfig:
         """Overrides from ``ServiceOptions.extra``: ``learner.<field>=<value>`` and ``learner.reflex.<field>=...``
-        (e.g. ``teseo run --extra learner.borrow_margin=0``), values read by :func:`parse_setting`."""
-        return cls().with_overrides({key[len(prefix):]: parse_setting(raw) for key, raw in extra.items()
-                                     if key.startswith(prefix)}, prefix)
+        (e.g. ``teseo run --extra learner.borrow_margin=0``)."""
+        return settings.from_extra(cls(), extra, prefix, "learner")
 
     @classmethod
     def from_dict(cls, data: dict) -> LearnerConfig:

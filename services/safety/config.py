@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
+from runtime import settings
 from services.robot import NOMAD
 
 
@@ -43,11 +44,5 @@ class SafetyConfig:
 
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "safety.") -> SafetyConfig:
-        """Overrides from ``ServiceOptions.extra`` (e.g. ``safety.retract_m=0.05``)."""
-        default = cls()
-        kwargs = {}
-        for f in fields(cls):
-            if prefix + f.name in extra:
-                raw, kind = extra[prefix + f.name], type(getattr(default, f.name))
-                kwargs[f.name] = raw.strip().lower() in ("1", "true", "yes", "on") if kind is bool else kind(raw)
-        return cls(**kwargs)
+        """Overrides from ``ServiceOptions.extra`` (e.g. ``safety.retract_m=0.05``; runtime/settings.py)."""
+        return settings.from_extra(cls(), extra, prefix, "safety")

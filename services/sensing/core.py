@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from runtime import settings
 from schemas import (
     IR_MAX_M,
     N_INPUTS,
@@ -68,10 +69,8 @@ class SensingConfig:
 
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "sensing.") -> SensingConfig:
-        """Overrides from ``ServiceOptions.extra`` (e.g. ``sensing.goal_scale_m=5``)."""
-        default = cls()
-        return cls(**{f.name: type(getattr(default, f.name))(extra[prefix + f.name])
-                      for f in fields(cls) if prefix + f.name in extra})
+        """Overrides from ``ServiceOptions.extra`` (e.g. ``sensing.goal_scale_m=5``; runtime/settings.py)."""
+        return settings.from_extra(cls(), extra, prefix, "sensing")
 
 
 # -- the coding, stateless -------------------------------------------------------

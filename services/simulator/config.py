@@ -8,8 +8,9 @@ be overridden from the command line with ``--extra sim.<field>=<value>``
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
+
+from runtime import settings
 
 
 @dataclass(frozen=True)
@@ -64,22 +65,5 @@ class SimConfig:
     verdict_timeout_s: float = 2.0
 
     def with_overrides(self, extra: dict[str, str]) -> SimConfig:
-        """Apply ``sim.<field>=<value>`` entries of ``ServiceOptions.extra`` (other keys are ignored)."""
-        fields = {f.name: f for f in dataclasses.fields(self)}
-        changes: dict[str, object] = {}
-        for key, raw in extra.items():
-            if not key.startswith("sim."):
-                continue
-            name = key[4:]
-            if name not in fields:
-                raise ValueError(f"unknown simulator setting {key!r}; known: {', '.join(sorted(fields))}")
-            current = getattr(self, name)
-            if raw.lower() in ("none", "null") and name == "turret_max_rate_dps":
-                changes[name] = None
-            elif isinstance(current, bool):
-                changes[name] = raw.lower() in ("1", "true", "yes")
-            elif isinstance(current, int):
-                changes[name] = int(raw)
-            else:
-                changes[name] = float(raw)
-        return dataclasses.replace(self, **changes)
+        """Apply the ``sim.<field>=<value>`` entries of ``ServiceOptions.extra`` (runtime/settings.py)."""
+        return settings.from_extra(self, extra, "sim.", "simulator")
