@@ -82,3 +82,18 @@ def resolve_builder(spec: str, options: ServiceOptions) -> Callable[[Bus, Servic
 def build_service(spec: str, bus: Bus, options: ServiceOptions) -> Node:
     """Build (do not start) the node of service ``spec`` on ``bus``."""
     return resolve_builder(spec, options)(bus, options)
+
+
+def check_settings(extra: dict[str, str]) -> None:
+    """Read the built-in services' ``--extra`` settings (``sim.``, ``sensing.``, ``safety.``, ``evaluator.``,
+    ``learner.``) now: a bad one is a ValueError before any process starts, instead of a service that
+    fails at start-up and is respawned until the launcher gives up. Other prefixes are left to their services."""
+    from services.evaluator.core import EvaluatorConfig
+    from services.learner.config import LearnerConfig
+    from services.safety.config import SafetyConfig
+    from services.sensing.core import SensingConfig
+    from services.simulator.config import SimConfig
+
+    SimConfig().with_overrides(extra)
+    for config in (SensingConfig, SafetyConfig, EvaluatorConfig, LearnerConfig):
+        config.from_extra(extra)

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from services.options import ServiceOptions
-from services.registry import SERVICE_NAMES
+from services.registry import SERVICE_NAMES, check_settings
 from teseo.records import CHECKPOINT, RunWriter, create_run_dir, default_run_dir
 from teseo.trial_runner import Clearance, RunError, RunnerConfig, TrialBook, TrialRunner, TrialSink, TrialSpec
 
@@ -357,6 +357,7 @@ def run(config: ExperimentConfig, *, out: IO[str] | None = None, err: IO[str] | 
     t0 = time.monotonic()
     plan = plan_trials(config)
     opts = config.options
+    check_settings(opts.extra)  # a bad --extra stops here, before a folder or a process exists
     label = f"{Path(opts.world).stem}-s{opts.seed}" + (f"-{config.scenario}" if config.scenario != "none" else "") \
         + (f"-{opts.controller}" if opts.controller != "teseo" else "")
     folder = prepare_out(config, label)

@@ -293,3 +293,13 @@ def test_a_bad_world_file_is_one_line_naming_the_field_not_a_traceback(tmp_path,
                                 capture_output=True, text=True, timeout=60, check=False)
         assert result.returncode == 2, (argv, result.stderr)
         assert "walls[0].thickness" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_bad_setting_stops_teseo_run_before_any_service_starts(tmp_path, subprocess_env):
+    out = tmp_path / "run"
+    result = subprocess.run([sys.executable, "-m", "teseo", "run", "--trials", "1", "--out", str(out),
+                             "--extra", "sensing.bogus=1"], env=subprocess_env, cwd=ROOT,
+                            capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 2, result.stderr
+    assert "unknown sensing setting 'sensing.bogus'; known: goal_scale_m" in result.stderr
+    assert "Traceback" not in result.stderr and "launcher" not in result.stderr and not out.exists()
