@@ -30,6 +30,11 @@ Bumpers = Annotated[list[bool], Field(min_length=N_BUMPERS, max_length=N_BUMPERS
 InputVector = Annotated[list[Unit], Field(min_length=N_INPUTS, max_length=N_INPUTS)]
 Z = Annotated[float, Field(ge=-3.0, le=0.0, allow_inf_nan=False)]
 Counters = dict[Annotated[str, Field(max_length=64)], Count]
+#: why the learner's chosen source chose (LearnerEvent.reason): "unexperienced" (no module classifies, V.A),
+#: "grown_from_neighbour" (V.A with a neighbouring module's pa), "loop_escape", "remembered_bump" (the network's
+#: move went along one), "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering)
+DecisionReason = Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "own",
+                         "borrowed", "stay"]
 
 
 class Scan(StrictModel):
@@ -187,11 +192,7 @@ class LearnerEvent(StrictModel):
     opportunity: Literal["", "within_expectations", "rather_badly"] = ""
     reward: bool | None = None
     unexperienced: bool = False  # VI.A: the reflexes acted and the network grew
-    #: why this source chose: "unexperienced" (no module classifies, V.A), "grown_from_neighbour" (V.A with a
-    #: neighbouring module's pa), "loop_escape", "remembered_bump" (the network's move went along one),
-    #: "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering the region)
-    reason: Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "own",
-                    "borrowed", "stay"] = ""
+    reason: DecisionReason = ""  # why that source chose (DecisionReason)
     goal_update: bool = False  # VI.D: the backward update of the b_j along the path ran
     modules: Count = 0
     exemplars: Count = 0

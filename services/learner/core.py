@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from schemas import Reinforcement, Situation
+from schemas.messages import DecisionReason
 from services.learner.config import LearnerConfig
 from services.learner.network import Classification, Network
 from services.learner.reflexes import (
@@ -80,10 +81,7 @@ class Decision:
     s_deg: float | None = None
     mu: float | None = None
     sigma: float | None = None
-    #: why this source: "unexperienced" (no module classifies: V.A), "grown_from_neighbour" (V.A with a
-    #: neighbour's pa), "loop_escape", "remembered_bump" (the network's move went along one), "own" (pa_j),
-    #: "borrowed" (a neighbour's pa, IV.B) or "stay" (the pa chosen on entering the region)
-    reason: str = ""
+    reason: DecisionReason = ""  # why this source chose (schemas.messages.DecisionReason)
 
 
 @dataclass
@@ -288,8 +286,8 @@ class Learner:
         return choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
                              self._trial.goal_turn, unsafe, obs.goal_distance_m)
 
-    def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification,
-                     unsafe: np.ndarray | None = None, reason: str = "unexperienced") -> tuple[Decision, bool]:
+    def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification, unsafe: np.ndarray | None = None,
+                     reason: DecisionReason = "unexperienced") -> tuple[Decision, bool]:
         """The reflexes act, and if learning the network grows (V.A); in greedy mode the reflex alone (its
         bump memories still work): no module, nothing learned."""
         if self.learning:
@@ -299,7 +297,7 @@ class Learner:
         return Decision(direction * self.config.direction_step_deg, "reflex", None, reason=reason), False
 
     def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None,
-                reason: str = "unexperienced") -> Decision:
+                reason: DecisionReason = "unexperienced") -> Decision:
         """The reflexes get control and the situation becomes an exemplar (V.A); ``unsafe``, if known."""
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
