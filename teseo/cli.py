@@ -108,7 +108,8 @@ def add_service_options(parser: argparse.ArgumentParser, *, robot_required: bool
     group.add_argument("--resume", action="store_true",
                        help="learner: continue from the last checkpoint in --checkpoint-dir")
     group.add_argument("--extra", type=_key_value, action="append", default=[], metavar="KEY=VALUE",
-                       help="free-form option for experiments (repeatable)")
+                       help="a service constant, e.g. learner.borrow_margin=0 or sim.turret_max_rate_dps=30 "
+                            "(repeatable; docs/running.md)")
 
 
 def options_from_args(args: argparse.Namespace) -> ServiceOptions:
@@ -365,7 +366,7 @@ def _add_eval(sub) -> None:
     p.add_argument("--robot", type=_robot_id, default=ServiceOptions().robot, help="robot id (default r1)")
     p.add_argument("--noise-scale", type=_non_negative_float, default=1.0, help="sensor noise factor (default 1)")
     p.add_argument("--extra", type=_key_value, action="append", default=[], metavar="KEY=VALUE",
-                   help="free-form service option (repeatable)")
+                   help="a service constant, e.g. sensing.goal_scale_m=5 (repeatable; docs/running.md)")
     p.add_argument("--no-plots", action="store_true", help="do not draw eval_starts.png")
     p.set_defaults(func=cmd_eval)
 
