@@ -56,9 +56,9 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
         for trial in range(1, trials + 1):
             seen: dict = {"strip": None, "collisions": [], "zones": Counter()}
             def on_step(decision, step, seen=seen):
-                p = step.truth.pose
-                seen["zones"][(zone(p.x, p.y), decision.source)] += 1
-                if seen["strip"] is None and zone(p.x, p.y) == "strip":
+                where = zone(step.truth.pose.x, step.truth.pose.y)
+                seen["zones"][(where, decision.source)] += 1
+                if seen["strip"] is None and where == "strip":
                     seen["strip"] = decision.reason
                 if step.report.collision:
                     seen["collisions"].append(decision.reason)
@@ -81,12 +81,12 @@ def main() -> None:
     learning_results.add_set_argument(parser)
     args = parser.parse_args()
     overrides = dict(args.set)
-    LearnerConfig().with_overrides(overrides)  # an unknown key fails here, not in a worker
     jobs = [(s, args.trials, args.max_steps, args.late, overrides) for s in args.seeds]
     with Pool(args.workers) as pool:
         rows = [r for seed_rows in pool.map(run_seed, jobs) for r in seed_rows]
     late = [r for r in rows if r["late"]]
-    bad = [r for r in late if r["ratio"] > 1.15 or not r["reached"]]
+    missed = [r["ratio"] > 1.15 or not r["reached"] for r in late]
+    bad = [r for r, miss in zip(late, missed) if miss]
     strip = [r for r in bad if r["strip"]]
     print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, trials {args.trials - args.late + 1}-{args.trials} "
           f"of {args.trials}, overrides {overrides or 'none'}")
@@ -95,7 +95,7 @@ def main() -> None:
           + ", ".join(f"{k} {v}" for k, v in Counter(r["strip"] for r in strip).most_common()))
     others = sorted(round(r["ratio"], 2) for r in bad if not r["strip"])
     print(f"  the others: {len(others)}, ratios {others}")
-    print(f"  late trials within 1.15x that entered the strip: {sum(1 for r in late if r['strip'] and r not in bad)}")
+    print(f"  late trials within 1.15x that entered the strip: {sum(1 for r, miss in zip(late, missed) if r['strip'] and not miss)}")
     collided = Counter(reason for r in late for reason in r["collisions"])
     print(f"collisions in the late trials: {sum(collided.values())}, chosen by: "
           + ", ".join(f"{k} {v}" for k, v in collided.most_common()))

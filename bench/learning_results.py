@@ -20,6 +20,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from runtime.settings import parse_setting
+from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
 from services.simulator.core import trial_seed
 from services.simulator.oracle import oracle_length_m
@@ -88,15 +89,21 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _setting(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` as a learner setting, checked here (an unknown key is a usage error, not a worker's)."""
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE")
-    return key, parse_setting(raw)
+    value = parse_setting(raw)
+    try:
+        LearnerConfig().with_overrides({key: value})
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return key, value
 
 
 def add_set_argument(parser: argparse.ArgumentParser) -> None:
     """``--set KEY=VALUE`` (repeatable): a learner setting for every run (``reflex.<key>`` for the reflexes);
-    ``dict(args.set)`` is then the overrides for ``LearnerConfig.with_overrides``."""
+    ``dict(args.set)`` is then the overrides for ``LearnerConfig().with_overrides``."""
     parser.add_argument("--set", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                         help="a learner setting for every run (reflex.<key> for the reflexes)")
 

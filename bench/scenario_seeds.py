@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 from learning_results import add_set_argument, run_trial, seeds_arg
-from sweep_learner import make_config
 
+from services.learner.config import LearnerConfig
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
@@ -37,7 +37,7 @@ PHASES = (("office_corridor", 15), (OBSTACLE_WORLD, 3), ("office_corridor", 3))
 def run_seed(job: tuple[int, int, dict]) -> list[dict]:
     """One seed's scenario; a row per trial of the last two phases."""
     seed, max_steps, overrides = job
-    learner = Learner(make_config(overrides), np.random.default_rng(seed))
+    learner = Learner(LearnerConfig().with_overrides(overrides), np.random.default_rng(seed))
     robots = {name: LocalRobot(name, seed=seed) for name, _ in PHASES}
     oracles = {name: oracle_length_m(load_world(name)) for name, _ in PHASES}
     rows, trial = [], 0
@@ -61,7 +61,6 @@ def main() -> None:
     add_set_argument(parser)
     args = parser.parse_args()
     overrides = dict(args.set)
-    make_config(overrides)  # fail early on an unknown key
     with Pool(2) as pool:
         results = pool.map(run_seed, [(s, args.max_steps, overrides) for s in args.seeds])
     print(f"obstacle scenario, seeds {args.seeds[0]}..{args.seeds[-1]}, overrides {overrides or 'none'}")

@@ -57,14 +57,10 @@ SWEEP: dict[str, list] = {
 }
 
 
-def make_config(overrides: dict) -> LearnerConfig:
-    return LearnerConfig().with_overrides(overrides)
-
-
 def run_seed(job: tuple[dict, str, int, int, int, float]) -> list[dict]:
     """One seed's trials, exactly as bench/learning_results.py runs them, with a configuration's overrides."""
     overrides, world_name, seed, trials, max_steps, noise = job
-    return learning_results.run_seed((world_name, seed, trials, max_steps, noise, make_config(overrides)))
+    return learning_results.run_seed((world_name, seed, trials, max_steps, noise, LearnerConfig().with_overrides(overrides)))
 
 
 def summary(results: list[list[dict]]) -> dict:
@@ -87,7 +83,6 @@ def main() -> None:
     learning_results.add_set_argument(parser)
     args = parser.parse_args()
     base = dict(args.set)
-    make_config(base)  # fail early on an unknown key
     names = [] if args.only == "none" else [n for n in args.only.split(",") if n]
     configs = [("defaults" if not base else "set", None, dict(base))]
     for name in names:
