@@ -72,7 +72,7 @@ def with_settings(config: C, settings: dict[str, Any], what: str, prefix: str = 
     return dataclasses.replace(config, **changes) if changes else config
 
 
-def from_extra(config: C, extra: dict[str, str], prefix: str, what: str) -> C:
+def from_extra(config: C, extra: dict[str, str], what: str, prefix: str) -> C:
     """``config`` with the entries of ``extra`` that start with ``prefix`` (``"sim."``), read by :func:`parse_setting`."""
     return with_settings(config, {key[len(prefix):]: parse_setting(raw) for key, raw in extra.items()
                                   if key.startswith(prefix)}, what, prefix)

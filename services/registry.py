@@ -94,6 +94,5 @@ def check_settings(extra: dict[str, str]) -> None:
     from services.sensing.core import SensingConfig
     from services.simulator.config import SimConfig
 
-    SimConfig().with_overrides(extra)
-    for config in (SensingConfig, SafetyConfig, EvaluatorConfig, LearnerConfig):
+    for config in (SimConfig, SensingConfig, SafetyConfig, EvaluatorConfig, LearnerConfig):
         config.from_extra(extra)

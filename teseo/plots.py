@@ -253,7 +253,7 @@ def policy_field(learner, world, goal: tuple[float, float], points: Sequence[tup
     from teseo.local import LocalRobot
 
     extra = extra or {}
-    robot = LocalRobot(world, seed=seed, noise_scale=noise_scale, sim=SimConfig().with_overrides(extra),
+    robot = LocalRobot(world, seed=seed, noise_scale=noise_scale, sim=SimConfig.from_extra(extra),
                        sensing=SensingConfig.from_extra(extra))
     rows = []
     try:

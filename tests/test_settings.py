@@ -50,21 +50,21 @@ def test_a_nullable_field_takes_none_and_then_a_number_again():
 
 def test_an_unknown_field_names_the_known_ones_and_the_key_as_written():
     with pytest.raises(ValueError, match=r"unknown demo setting 'demo.rat'; known: count, limit, name, on, rate$"):
-        from_extra(Demo(), {"demo.rat": "1"}, "demo.", "demo")
+        from_extra(Demo(), {"demo.rat": "1"}, "demo", "demo.")
     with pytest.raises(ValueError, match="unknown demo setting 'demo.inner.depth'; known: width"):
-        from_extra(Demo(), {"demo.inner.depth": "1"}, "demo.", "demo")
+        from_extra(Demo(), {"demo.inner.depth": "1"}, "demo", "demo.")
     with pytest.raises(ValueError, match="unknown demo setting 'demo.inner'"):
-        from_extra(Demo(), {"demo.inner": "1"}, "demo.", "demo")
+        from_extra(Demo(), {"demo.inner": "1"}, "demo", "demo.")
 
 
 def test_only_the_services_own_entries_are_read():
     extra = {"demo.count": "7", "other.count": "not even a number"}
-    assert from_extra(Demo(), extra, "demo.", "demo") == Demo(count=7)
-    assert from_extra(Demo(), {}, "demo.", "demo") == Demo()
+    assert from_extra(Demo(), extra, "demo", "demo.") == Demo(count=7)
+    assert from_extra(Demo(), {}, "demo", "demo.") == Demo()
 
 
 @pytest.mark.parametrize("read, prefix, field_name, raw, expected", [
-    (lambda e: SimConfig().with_overrides(e), "sim.", "turret_max_rate_dps", "none", None),
+    (SimConfig.from_extra, "sim.", "turret_max_rate_dps", "none", None),
     (SensingConfig.from_extra, "sensing.", "goal_scale_m", "4", 4.0),
     (EvaluatorConfig.from_extra, "evaluator.", "stop_cost", "0.8", 0.8),
     (SafetyConfig.from_extra, "safety.", "stop_when_learner_lost", "false", False),

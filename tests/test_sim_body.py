@@ -207,9 +207,9 @@ def test_the_body_executes_only_the_command_it_expects_and_only_this_motions_ver
 
 
 def test_simulator_settings_are_overridden_from_service_options_extra():
-    cfg = SimConfig().with_overrides({"sim.turret_max_rate_dps": "30", "sim.sonar_cone_rays": "3",
-                                      "sensing.other": "ignored"})
+    cfg = SimConfig.from_extra({"sim.turret_max_rate_dps": "30", "sim.sonar_cone_rays": "3",
+                                "sensing.other": "ignored"})
     assert cfg.turret_max_rate_dps == 30.0 and cfg.sonar_cone_rays == 3
-    assert cfg.with_overrides({"sim.turret_max_rate_dps": "none"}).turret_max_rate_dps is None
+    assert SimConfig.from_extra({"sim.turret_max_rate_dps": "none"}).turret_max_rate_dps is None
     with pytest.raises(ValueError, match="unknown simulator setting"):
-        SimConfig().with_overrides({"sim.no_such_field": "1"})
+        SimConfig.from_extra({"sim.no_such_field": "1"})

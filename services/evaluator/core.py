@@ -66,7 +66,7 @@ class EvaluatorConfig:
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "evaluator.") -> EvaluatorConfig:
         """Overrides from ``ServiceOptions.extra`` (e.g. ``evaluator.stop_cost=0.8``; runtime/settings.py)."""
-        return settings.from_extra(cls(), extra, prefix, "evaluator")
+        return settings.from_extra(cls(), extra, "evaluator", prefix)
 
 
 def cost_terms(report: StepReport, config: EvaluatorConfig = EvaluatorConfig()) -> dict[str, float]:

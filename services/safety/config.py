@@ -45,4 +45,4 @@ class SafetyConfig:
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "safety.") -> SafetyConfig:
         """Overrides from ``ServiceOptions.extra`` (e.g. ``safety.retract_m=0.05``; runtime/settings.py)."""
-        return settings.from_extra(cls(), extra, prefix, "safety")
+        return settings.from_extra(cls(), extra, "safety", prefix)

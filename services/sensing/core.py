@@ -70,7 +70,7 @@ class SensingConfig:
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "sensing.") -> SensingConfig:
         """Overrides from ``ServiceOptions.extra`` (e.g. ``sensing.goal_scale_m=5``; runtime/settings.py)."""
-        return settings.from_extra(cls(), extra, prefix, "sensing")
+        return settings.from_extra(cls(), extra, "sensing", prefix)
 
 
 # -- the coding, stateless -------------------------------------------------------

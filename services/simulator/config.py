@@ -3,7 +3,7 @@
 Noise levels are the ones at ``noise_scale = 1`` (``ServiceOptions.noise_scale``
 multiplies all of them; 0 gives perfect sensors and odometry). Any field can
 be overridden from the command line with ``--extra sim.<field>=<value>``
-(see :meth:`SimConfig.with_overrides`).
+(see :meth:`SimConfig.from_extra`).
 """
 
 from __future__ import annotations
@@ -64,6 +64,7 @@ class SimConfig:
     #: Realtime: the longest a sub-step may stay unanswered.
     verdict_timeout_s: float = 2.0
 
-    def with_overrides(self, extra: dict[str, str]) -> SimConfig:
-        """Apply the ``sim.<field>=<value>`` entries of ``ServiceOptions.extra`` (runtime/settings.py)."""
-        return settings.from_extra(self, extra, "sim.", "simulator")
+    @classmethod
+    def from_extra(cls, extra: dict[str, str], prefix: str = "sim.") -> SimConfig:
+        """The defaults with the ``sim.<field>=<value>`` entries of ``ServiceOptions.extra`` (runtime/settings.py)."""
+        return settings.from_extra(cls(), extra, "simulator", prefix)

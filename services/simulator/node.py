@@ -276,7 +276,7 @@ class SimulatorNode(Node):
 
 def build(bus: Bus, options: ServiceOptions) -> SimulatorNode:
     """The simulator service for ``options`` (world, seed, stepping, gui, noise_scale, extra ``sim.*``)."""
-    config = SimConfig().with_overrides(options.extra)
+    config = SimConfig.from_extra(options.extra)
     world = load_world(options.world)
     body = Body(world, config, noise_scale=options.noise_scale, seed=options.seed, gui=options.gui)
     return SimulatorNode(bus, body, stepping=options.stepping, seed=options.seed, world_source=options.world)
