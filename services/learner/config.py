@@ -216,7 +216,7 @@ class LearnerConfig:
     def from_extra(cls, extra: dict[str, str], prefix: str = "learner.") -> LearnerConfig:
         """Overrides from ``ServiceOptions.extra``: ``learner.<field>=<value>`` and ``learner.reflex.<field>=...``
         (e.g. ``teseo run --extra learner.borrow_margin=0``)."""
-        return settings.from_extra(cls(), extra, prefix, "learner")
+        return settings.from_extra(cls(), extra, "learner", prefix)
 
     @classmethod
     def from_dict(cls, data: dict) -> LearnerConfig:
