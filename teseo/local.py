@@ -29,7 +29,7 @@ from services.safety.core import SafetyCore
 from services.sensing.core import SensingConfig, SensingCore
 from services.simulator.config import SimConfig
 from services.simulator.core import Body, Reading
-from services.simulator.messages import pose_message, report_message, scan_message
+from services.simulator.messages import report_message, scan_message, truth_message
 from services.simulator.world import World, load_world
 
 
@@ -74,8 +74,7 @@ class LocalRobot:
                 raise ValueError(f"trial {trial} refused: {drop.kind} {drop.detail}")
         reading = self.body.reset(goal, pose=pose, seed=seed)
         self.trial, self.step_index = trial, 0
-        truth = GroundTruth(header=self._header(trial, 0), pose=pose_message(self.body.true_pose), path_m=0.0,
-                            collision=False)
+        truth = truth_message(self.body.true_pose, self._header(trial, 0))
         self.situation = self._settle(reading)
         return control, truth, self.situation
 
@@ -112,8 +111,7 @@ class LocalRobot:
         outcome = body.finish()
         report = report_message(outcome, self._header(t, n))
         self.safety.on_step_report(report)
-        truth = GroundTruth(header=self._header(t, n + 1), pose=pose_message(outcome.truth), path_m=outcome.path_m,
-                            collision=outcome.collision)
+        truth = truth_message(outcome.truth, self._header(t, n + 1), outcome.path_m, outcome.collision)
         self.step_index = n + 1
         self.situation = self._settle(body.scan())
         outs = self.evaluator.on_step_report(report) + self.evaluator.on_situation(self.situation)

@@ -6,13 +6,18 @@ robot (``teseo.local``), so that both runs publish the very same values.
 
 from __future__ import annotations
 
-from schemas import Header, Pose2D, Scan, StepReport
+from schemas import GroundTruth, Header, Pose2D, Scan, StepReport
 from services.robot import wrap_deg
 from services.simulator.core import Pose, Reading, StepOutcome
 
 
 def pose_message(pose: Pose) -> Pose2D:
     return Pose2D(x=float(pose[0]), y=float(pose[1]), theta_deg=float(wrap_deg(pose[2])))
+
+
+def truth_message(pose: Pose, header: Header, path_m: float = 0.0, collision: bool = False) -> GroundTruth:
+    """Where the body really is (the runner's and the benchmarks' view, never the robot's)."""
+    return GroundTruth(header=header, pose=pose_message(pose), path_m=path_m, collision=collision)
 
 
 def scan_message(reading: Reading, header: Header, phase: str) -> Scan:

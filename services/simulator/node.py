@@ -61,7 +61,7 @@ from services.simulator.core import (
     trial_seed,
     verdict_rejection,
 )
-from services.simulator.messages import pose_message, report_message, scan_message
+from services.simulator.messages import report_message, scan_message, truth_message
 from services.simulator.world import WorldError, load_world
 
 
@@ -96,8 +96,7 @@ class SimulatorNode(Node):
         return scan_message(reading, self.header(trial, step), phase)
 
     def _truth(self, trial: int, step: int, path_m: float, collision: bool) -> GroundTruth:
-        return GroundTruth(header=self.header(trial, step), pose=pose_message(self.body.true_pose), path_m=path_m,
-                           collision=collision)
+        return truth_message(self.body.true_pose, self.header(trial, step), path_m, collision)
 
     # -- queries --------------------------------------------------------------------------------
     def _on_reset(self, req: ResetRequest) -> ResetReply:
