@@ -5,8 +5,10 @@ Runs TESEO exactly as ``bench/learning_results.py`` does (same cores, seeds and 
 1.15x the oracle, how many of those drove into the dead-end strip east of the doorway (below the
 corridor wall, toward the alcove) and which rule chose the step that entered it (``Decision.reason``:
 a reflex in an ``unexperienced`` situation, the module's ``own`` pa, a ``borrowed`` one, a
-``loop_escape``, ...), which rule chose each colliding step, and the reflexes' share of the steps in
-each part of the world over the second half of the trials.
+``loop_escape``, ...), which rule chose each colliding step, the reflexes' share of the steps in
+each part of the world over the second half of the trials, and, for the situations below the doorway
+that no module classified in that half, how far the nearest module's exemplar was and how much of that
+the infrared, the sonar and the goal inputs make each alone.
 
     .venv/bin/python bench/late_trials.py --seeds 0-59 --trials 10 [--late 3] [--set KEY=VALUE ...]
 """
@@ -44,6 +46,27 @@ def zone(x: float, y: float) -> str:
     return "office"
 
 
+PARTS = {"infrared": slice(0, 16), "sonar": slice(16, 32), "goal": slice(32, 40)}
+
+
+def nearest_module_exemplar(learner: Learner, x: np.ndarray) -> dict | None:
+    """How far the situation is from the nearest exemplar a module owns, in that exemplar's field widths
+    (1 or more: no module classifies it), and the part of that distance each group of inputs makes
+    alone (the network's own metric, with the other inputs set equal)."""
+    net = learner.net
+    owned = np.flatnonzero(net.owner >= 0)
+    if owned.size == 0:
+        return None
+    ratio = net.distances(x, owned) / net.widths()[owned]
+    k = int(owned[np.argmin(ratio)])
+    out = {"widths": float(ratio.min())}
+    for name, part in PARTS.items():
+        only = net.V[k].copy()
+        only[part] = x[part]
+        out[name] = float(net.distances(only, np.array([k]))[0] / net.widths()[k])
+    return out
+
+
 def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
     """One seed's trials; per trial its ratio, the reasons of the strip entry and of each collision, and zones."""
     seed, trials, max_steps, late, overrides = job
@@ -54,7 +77,12 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
     rows = []
     try:
         for trial in range(1, trials + 1):
-            seen: dict = {"strip": None, "collisions": [], "zones": Counter()}
+            seen: dict = {"strip": None, "collisions": [], "zones": Counter(), "new_below_door": [],
+                          "from": None, "near": None}
+
+            def on_observe(observation, seen=seen):
+                seen["near"] = nearest_module_exemplar(learner, observation.x)
+
             def on_step(decision, step, seen=seen):
                 where = zone(step.truth.pose.x, step.truth.pose.y)
                 seen["zones"][(where, decision.source)] += 1
@@ -62,8 +90,11 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
                     seen["strip"] = decision.reason
                 if step.report.collision:
                     seen["collisions"].append(decision.reason)
+                if decision.reason == "unexperienced" and seen["from"] == "doorway" and seen["near"] is not None:
+                    seen["new_below_door"].append(seen["near"])
+                seen["from"] = where
 
-            row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step)
+            row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
             rows.append({"seed": seed, "trial": trial, "ratio": row["path_length_m"] / oracle,
                          "reached": row["reached"], "late": trial > trials - late, **seen})
     finally:
@@ -107,6 +138,13 @@ def main() -> None:
     for name in ("office", "doorway", "strip", "corridor"):
         reflex, total = second[(name, "reflex")], second[(name, "reflex")] + second[(name, "network")]
         print(f"  {name:9s} {reflex:5d} / {total:5d}  {reflex / max(total, 1):4.0%}")
+    new = [near for r in rows if r["trial"] > args.trials // 2 for near in r["new_below_door"]]
+    if new:
+        q = {key: np.percentile([n[key] for n in new], [25, 50, 75]) for key in ("widths", *PARTS)}
+        print(f"unexperienced situations below the doorway in trials {args.trials // 2 + 1}-{args.trials}: {len(new)}; "
+              f"the nearest exemplar of a module is {q['widths'][1]:.2f} field widths away (quartiles "
+              f"{q['widths'][0]:.2f}-{q['widths'][2]:.2f}); alone, the differences in "
+              + ", ".join(f"{name} {q[name][1]:.2f}" for name in PARTS) + " (medians)")
 
 
 if __name__ == "__main__":

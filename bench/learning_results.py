@@ -29,15 +29,19 @@ from teseo.local import LocalRobot
 
 
 def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int,
-              on_step: Callable | None = None) -> dict:
+              on_step: Callable | None = None, on_observe: Callable | None = None) -> dict:
     """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did.
-    ``on_step(decision, step)``, if given, sees every step (bench/late_trials.py)."""
+    ``on_step(decision, step)`` and ``on_observe(observation)`` (before the learner sees it), if given,
+    see every step (bench/late_trials.py)."""
     _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
     learner.start_trial("learn")
     feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
     while True:
         act = n < max_steps and not (feedback is not None and feedback.goal_reached)
-        decision = learner.observe(Observation.from_situation(situation), feedback, act).decision
+        observation = Observation.from_situation(situation)
+        if on_observe is not None:
+            on_observe(observation)
+        decision = learner.observe(observation, feedback, act).decision
         if decision is None:
             break
         reflex += decision.source == "reflex"
