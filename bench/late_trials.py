@@ -77,22 +77,22 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
     rows = []
     try:
         for trial in range(1, trials + 1):
-            seen: dict = {"strip": None, "collisions": [], "zones": Counter(), "new_below_door": [],
-                          "from": None, "near": None}
+            seen: dict = {"strip": None, "collisions": [], "zones": Counter(), "new_below_door": []}
+            last: dict = {"zone": None, "near": None}  # where the step started, and its situation's nearest exemplar
 
-            def on_observe(observation, seen=seen):
-                seen["near"] = nearest_module_exemplar(learner, observation.x)
+            def on_observe(observation, last=last):
+                last["near"] = nearest_module_exemplar(learner, observation.x)
 
-            def on_step(decision, step, seen=seen):
+            def on_step(decision, step, seen=seen, last=last):
                 where = zone(step.truth.pose.x, step.truth.pose.y)
                 seen["zones"][(where, decision.source)] += 1
                 if seen["strip"] is None and where == "strip":
                     seen["strip"] = decision.reason
                 if step.report.collision:
                     seen["collisions"].append(decision.reason)
-                if decision.reason == "unexperienced" and seen["from"] == "doorway" and seen["near"] is not None:
-                    seen["new_below_door"].append(seen["near"])
-                seen["from"] = where
+                if decision.reason == "unexperienced" and last["zone"] == "doorway" and last["near"] is not None:
+                    seen["new_below_door"].append(last["near"])
+                last["zone"] = where
 
             row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
             rows.append({"seed": seed, "trial": trial, "ratio": row["path_length_m"] / oracle,
