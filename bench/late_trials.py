@@ -79,9 +79,12 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
         for trial in range(1, trials + 1):
             seen: dict = {"strip": None, "collisions": [], "zones": Counter(), "new_below_door": []}
             last: dict = {"zone": None, "near": None}  # where the step started, and its situation's nearest exemplar
+            diagnose = trial > trials // 2  # the distances are reported for the second half only
 
-            def on_observe(observation, last=last):
-                last["near"] = nearest_module_exemplar(learner, observation.x)
+            def on_observe(observation, last=last, diagnose=diagnose):
+                # one pass over every exemplar: only for a step that starts below the doorway
+                near = diagnose and last["zone"] == "doorway"
+                last["near"] = nearest_module_exemplar(learner, observation.x) if near else None
 
             def on_step(decision, step, seen=seen, last=last):
                 where = zone(step.truth.pose.x, step.truth.pose.y)
@@ -90,7 +93,7 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
                     seen["strip"] = decision.reason
                 if step.report.collision:
                     seen["collisions"].append(decision.reason)
-                if decision.reason == "unexperienced" and last["zone"] == "doorway" and last["near"] is not None:
+                if decision.reason == "unexperienced" and last["near"] is not None:
                     seen["new_below_door"].append(last["near"])
                 last["zone"] = where
 
@@ -138,7 +141,7 @@ def main() -> None:
     for name in ("office", "doorway", "strip", "corridor"):
         reflex, total = second[(name, "reflex")], second[(name, "reflex")] + second[(name, "network")]
         print(f"  {name:9s} {reflex:5d} / {total:5d}  {reflex / max(total, 1):4.0%}")
-    new = [near for r in rows if r["trial"] > args.trials // 2 for near in r["new_below_door"]]
+    new = [near for r in rows for near in r["new_below_door"]]
     if new:
         q = {key: np.percentile([n[key] for n in new], [25, 50, 75]) for key in ("widths", *PARTS)}
         print(f"unexperienced situations below the doorway in trials {args.trials // 2 + 1}-{args.trials}: {len(new)}; "
