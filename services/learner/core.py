@@ -287,17 +287,17 @@ class Learner:
                              self._trial.goal_turn, unsafe, obs.goal_distance_m)
 
     def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification, unsafe: np.ndarray | None = None,
-                     reason: DecisionReason = "unexperienced") -> tuple[Decision, bool]:
+                     *, reason: DecisionReason) -> tuple[Decision, bool]:
         """The reflexes act, and if learning the network grows (V.A); in greedy mode the reflex alone (its
         bump memories still work): no module, nothing learned."""
         if self.learning:
-            return self._reflex(x, obs, cls, unsafe, reason), True
+            return self._reflex(x, obs, cls, unsafe, reason=reason), True
         direction = self._reflex_direction(x, obs, unsafe if unsafe is not None else self._unsafe(x, obs, True))
         self._trial.pending = _Pending(x=x, module=-1, source="reflex", pa=direction)
         return Decision(direction * self.config.direction_step_deg, "reflex", None, reason=reason), False
 
-    def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None,
-                reason: DecisionReason = "unexperienced") -> Decision:
+    def _reflex(self, x: np.ndarray, obs: Observation, cls, unsafe: np.ndarray | None = None, *,
+                reason: DecisionReason) -> Decision:
         """The reflexes get control and the situation becomes an exemplar (V.A); ``unsafe``, if known."""
         net = self.net
         free = cls.best_exemplar if cls.best_exemplar is not None and cls.winner is None else None
