@@ -14,8 +14,9 @@ LearnerEvent(t, n + 1) (it has learned from step n: the goal's backward update
 included) have arrived, so that ending the trial never cuts the learner short.
 
 :class:`TrialRunner` drives the control-step protocol's runner side over a
-:class:`runtime.bus.Bus`: TrialControl(start), the status barrier, the body's
-reset, then it feeds the book until it says the trial is over (or nothing has
+:class:`runtime.bus.Bus`: it waits until no service reports a not-ready state
+(safety not having seen the learner yet), then TrialControl(start), the status
+barrier, the body's reset; then it feeds the book until it says the trial is over (or nothing has
 progressed for ``stall_timeout_s``: "aborted"), and publishes TrialControl(end).
 The next trial's barrier waits until every service reports the new trial; since
 TrialControl end and start travel in order on one key from one publisher, the
@@ -322,6 +323,10 @@ class RunnerConfig:
     stall_timeout_s: float = 30.0  # no new message for this long: the trial is "aborted"
     final_event_timeout_s: float = 10.0  # the learner's LearnerEvent after the last step
     barrier_services: tuple[str, ...] = BARRIER_SERVICES
+    #: States in which a service cannot take part in a trial (safety's gate forwards nothing while it
+    #: has not seen the learner). A trial starts only once no barrier service reports one, so a state
+    #: change that start-up timing decides (safety seeing the learner's token) never falls in a trial.
+    not_ready_states: tuple[str, ...] = ("learner_lost",)
     #: The body's liveliness name. It coming back after the reset ends the trial as "aborted": a
     #: restarted body has lost the trial (pose, step); the next trial's reset starts afresh.
     body_service: str = "simulator"
@@ -359,6 +364,7 @@ class TrialRunner:
         sink = sink or TrialSink()
         book = TrialBook(spec, self.clearance_for(spec))
         t0 = time.monotonic()
+        self.wait_ready(spec.trial)
         self.bus.put(T.TRIAL, spec.control(self.robot, "start"))
         reason = "aborted"
         self._current, self._reset_done = book, False
@@ -433,6 +439,29 @@ class TrialRunner:
         else:
             log.warning("trial %d: %s does not report the trial; asking for the resend anyway", trial, service)
         self.bus.put(T.TRIAL, start)
+
+    def wait_ready(self, trial: int) -> None:
+        """Before trial ``trial``'s start: wait until no barrier service reports a not-ready state.
+
+        A service that does not answer is left to the barrier, which names it.
+        """
+        deadline = time.monotonic() + self.config.barrier_timeout_s
+        pending = list(self.config.barrier_services)
+        while True:
+            self._watch_liveliness()
+            states: dict[str, str] = {}
+            for name in pending:
+                replies = self.bus.query(status_topic(name), Empty(header=Header(robot=self.robot, trial=trial,
+                                                                               step=0)), timeout=1.0)
+                if replies and replies[0].state in self.config.not_ready_states:
+                    states[name] = replies[0].state
+            pending = list(states)
+            if not pending:
+                return
+            if time.monotonic() >= deadline:
+                who = ", ".join(f"{name} reports {state}" for name, state in states.items())
+                raise RunError(f"trial {trial}: not ready after {self.config.barrier_timeout_s:.0f} s: {who}")
+            time.sleep(0.01)
 
     def barrier(self, trial: int) -> None:
         """Wait until every barrier service's status query reports ``trial``; RunError names who did not."""

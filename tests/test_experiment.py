@@ -250,6 +250,7 @@ def stand_ins():
         node.name = name
         nodes.append(node.start())
 
+    start.nodes = nodes
     yield session, start
     for node in nodes:
         node.close()
@@ -263,6 +264,44 @@ def test_the_barrier_names_the_service_that_does_not_reach_the_trial(stand_ins):
     runner = TrialRunner(Bus(session, R, "runner"), RunnerConfig(barrier_timeout_s=0.3,
                                                                   barrier_services=("sensing", "stuck", "nobody")))
     with pytest.raises(RunError, match=r"not at trial 1: stuck \(reports trial 0\), nobody \(no reply\)"):
+        runner.run_trial(_spec())
+    runner.bus.close()
+
+
+class SafetyWithoutLearner(FollowsTrials):
+    """Reports learner_lost, as safety does until it sees the learner's token, for ``ready_after`` queries."""
+
+    ready_after = 3
+
+    def setup(self) -> None:
+        super().setup()
+        self.state, self.queries, self.trial_when_ready = "learner_lost", 0, None
+
+    def _status(self, request):
+        self.queries += 1
+        if self.queries > self.ready_after and self.state != "ok":
+            self.state, self.trial_when_ready = "ok", self.trial
+        return super()._status(request)
+
+
+def test_a_trial_starts_only_once_safety_has_seen_the_learner(stand_ins):
+    session, start = stand_ins
+    start(SafetyWithoutLearner, "safety")
+    runner = TrialRunner(Bus(session, R, "runner"), RunnerConfig(barrier_timeout_s=5, barrier_services=("safety",)))
+    with pytest.raises(RunError, match="no reply to body/reset"):  # no body: past the barrier, the reset fails
+        runner.run_trial(_spec())
+    safety = start.nodes[-1]
+    assert safety.trial_when_ready == 0 and safety.trial == 1  # ready before the trial's start reached it
+    runner.bus.close()
+
+
+def test_a_service_that_stays_not_ready_stops_the_run_naming_its_state(stand_ins):
+    session, start = stand_ins
+    start(SafetyWithoutLearner, "safety")
+    start.nodes[-1].ready_after = 10**9
+    runner = TrialRunner(Bus(session, R, "runner"), RunnerConfig(barrier_timeout_s=0.3,
+                                                                  barrier_services=("safety", "nobody")))
+    with pytest.raises(RunError, match=r"trial 1: not ready after 0 s: safety reports learner_lost$"):
         runner.run_trial(_spec())
     runner.bus.close()
 
