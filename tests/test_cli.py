@@ -254,8 +254,8 @@ def test_signal_to_teseo_run_stops_every_service_process(sig, subprocess_env):
                 break
         assert sorted(pids) == ["echo", "mute"]
         proc.send_signal(sig)
-        proc.stderr.read()
-        assert proc.wait(timeout=30) == 130
+        rest = proc.stderr.read()
+        assert proc.wait(timeout=30) == 130, rest[-3000:]  # what it said after the signal, if it failed
     finally:
         if proc.poll() is None:
             proc.kill()

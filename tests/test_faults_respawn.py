@@ -7,6 +7,8 @@ import sys
 import uuid
 from pathlib import Path
 
+import pytest
+
 from runtime.launcher import ChildSpec, Launcher
 from services.options import ServiceOptions
 from teseo.launch import System
@@ -93,10 +95,12 @@ def test_teseo_run_respawns_a_learner_killed_in_trial_3_with_resume_and_every_tr
     out = tmp_path / "run"
     run = subprocess.Popen([sys.executable, "-m", "teseo", "--log-level", "WARNING", "run", f"--world={world}",
                             "--trials=6", "--max-steps=80", "--seed=5", f"--out={out}", "--no-plots"],
-                           env=subprocess_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           env=subprocess_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         third = out / "trajectories" / "trial_003.csv"
-        assert _wait(lambda: third.exists() and len(third.read_text().splitlines()) > 5, 90), "trial 3 never ran"
+        if not _wait(lambda: third.exists() and len(third.read_text().splitlines()) > 5, 90):
+            run.kill()
+            pytest.fail(f"trial 3 never ran; teseo run said: {run.communicate()[1][-3000:]}")
         (learner,) = _children(run.pid, "service", "learner")
         os.kill(learner, signal.SIGKILL)
         held = Learner()

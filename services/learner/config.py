@@ -89,7 +89,7 @@ class LearnerConfig:
     #: lost sonar echo (a component jumping to 1) cannot throw a situation out of every field.
     metric_cap: float = 0.3
     #: [ours] weight of the 8 goal-distance components in the metric (the sonar components weigh 1).
-    goal_weight: float = 2.0
+    goal_weight: float = 3.0
     #: [ours] weight of the 16 infrared components in the metric (the sonar's weigh 1). The infrared sees
     #: only what is near (<= 0.6 m): weighed up, situations beside a wall or in a doorway stay apart
     #: while the open floor, where every infrared reads 1, generalises over wide fields (metric_scale).
