@@ -431,14 +431,17 @@ class TrialRunner:
         self.bus.put(T.TRIAL, start)
         deadline = time.monotonic() + self.config.barrier_timeout_s
         while time.monotonic() < deadline:
-            replies = self.bus.query(status_topic(service), Empty(header=Header(robot=self.robot, trial=trial, step=0)),
-                                     timeout=1.0)
-            if any(r.header.trial == trial for r in replies):
+            if any(r.header.trial == trial for r in self._status_of(service, trial, timeout=1.0)):
                 break
             time.sleep(0.005)
         else:
             log.warning("trial %d: %s does not report the trial; asking for the resend anyway", trial, service)
         self.bus.put(T.TRIAL, start)
+
+    def _status_of(self, service: str, trial: int, timeout: float) -> list:
+        """The replies to ``service``'s status query (ServiceStatus; none if it does not answer)."""
+        return self.bus.query(status_topic(service), Empty(header=Header(robot=self.robot, trial=trial, step=0)),
+                              timeout=timeout)
 
     def wait_ready(self, trial: int) -> None:
         """Before trial ``trial``'s start: wait until no barrier service reports a not-ready state.
@@ -451,8 +454,7 @@ class TrialRunner:
             self._watch_liveliness()
             states: dict[str, str] = {}
             for name in pending:
-                replies = self.bus.query(status_topic(name), Empty(header=Header(robot=self.robot, trial=trial,
-                                                                               step=0)), timeout=1.0)
+                replies = self._status_of(name, trial, timeout=1.0)
                 if replies and replies[0].state in self.config.not_ready_states:
                     states[name] = replies[0].state
             pending = list(states)
@@ -460,7 +462,7 @@ class TrialRunner:
                 return
             if time.monotonic() >= deadline:
                 who = ", ".join(f"{name} reports {state}" for name, state in states.items())
-                raise RunError(f"trial {trial}: not ready after {self.config.barrier_timeout_s:.0f} s: {who}")
+                raise RunError(f"trial {trial}: not ready after {self.config.barrier_timeout_s:g} s: {who}")
             time.sleep(0.01)
 
     def barrier(self, trial: int) -> None:
@@ -472,9 +474,7 @@ class TrialRunner:
             self._watch_liveliness()
             for name in list(pending):
                 remaining = deadline - time.monotonic()
-                replies = self.bus.query(status_topic(name), Empty(header=Header(robot=self.robot, trial=trial,
-                                                                               step=0)),
-                                         timeout=max(0.05, min(1.0, remaining)))
+                replies = self._status_of(name, trial, timeout=max(0.05, min(1.0, remaining)))
                 if any(r.header.trial == trial for r in replies):
                     pending.remove(name)
                 elif replies:
@@ -537,8 +537,7 @@ class TrialRunner:
         """Each service's status (state, trial, received and rejected counters); {} for those that do not answer."""
         out: dict[str, dict] = {}
         for name in names:
-            replies = self.bus.query(status_topic(name), Empty(header=Header(robot=self.robot, trial=0, step=0)),
-                                     timeout=2.0)
+            replies = self._status_of(name, 0, timeout=2.0)
             out[name] = ({"state": replies[0].state, "trial": replies[0].header.trial,
                           "received": dict(replies[0].received), "rejected": dict(replies[0].rejected)}
                          if replies else {})

@@ -301,7 +301,7 @@ def test_a_service_that_stays_not_ready_stops_the_run_naming_its_state(stand_ins
     start.nodes[-1].ready_after = 10**9
     runner = TrialRunner(Bus(session, R, "runner"), RunnerConfig(barrier_timeout_s=0.3,
                                                                   barrier_services=("safety", "nobody")))
-    with pytest.raises(RunError, match=r"trial 1: not ready after 0 s: safety reports learner_lost$"):
+    with pytest.raises(RunError, match=r"trial 1: not ready after 0.3 s: safety reports learner_lost$"):
         runner.run_trial(_spec())
     runner.bus.close()
 
