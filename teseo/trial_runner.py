@@ -443,49 +443,48 @@ class TrialRunner:
         return self.bus.query(status_topic(service), Empty(header=Header(robot=self.robot, trial=trial, step=0)),
                               timeout=timeout)
 
+    def _poll_status(self, trial: int, why_not: Callable[[list], str | None]) -> dict[str, str]:
+        """Query the barrier services' status until ``why_not(replies)`` is None for each, or the barrier
+        timeout passes; returns what ``why_not`` last said of those still waited for ({} if none)."""
+        deadline = time.monotonic() + self.config.barrier_timeout_s
+        pending = {name: "" for name in self.config.barrier_services}
+        while True:
+            self._watch_liveliness()
+            for name in list(pending):
+                remaining = deadline - time.monotonic()
+                why = why_not(self._status_of(name, trial, timeout=max(0.05, min(1.0, remaining))))
+                if why is None:
+                    del pending[name]
+                else:
+                    pending[name] = why
+            if not pending or time.monotonic() >= deadline:
+                return pending
+            time.sleep(0.005)
+
     def wait_ready(self, trial: int) -> None:
         """Before trial ``trial``'s start: wait until no barrier service reports a not-ready state.
 
         A service that does not answer is left to the barrier, which names it.
         """
-        deadline = time.monotonic() + self.config.barrier_timeout_s
-        pending = list(self.config.barrier_services)
-        while True:
-            self._watch_liveliness()
-            states: dict[str, str] = {}
-            for name in pending:
-                replies = self._status_of(name, trial, timeout=1.0)
-                if replies and replies[0].state in self.config.not_ready_states:
-                    states[name] = replies[0].state
-            pending = list(states)
-            if not pending:
-                return
-            if time.monotonic() >= deadline:
-                who = ", ".join(f"{name} reports {state}" for name, state in states.items())
-                raise RunError(f"trial {trial}: not ready after {self.config.barrier_timeout_s:g} s: {who}")
-            time.sleep(0.01)
+        def why_not(replies: list) -> str | None:
+            ready = not replies or replies[0].state not in self.config.not_ready_states
+            return None if ready else f"reports {replies[0].state}"
+
+        if waiting := self._poll_status(trial, why_not):
+            who = ", ".join(f"{name} {why}" for name, why in waiting.items())
+            raise RunError(f"trial {trial}: not ready after {self.config.barrier_timeout_s:g} s: {who}")
 
     def barrier(self, trial: int) -> None:
         """Wait until every barrier service's status query reports ``trial``; RunError names who did not."""
-        deadline = time.monotonic() + self.config.barrier_timeout_s
-        pending = list(self.config.barrier_services)
-        last: dict[str, str] = {name: "no reply" for name in pending}
-        while pending:
-            self._watch_liveliness()
-            for name in list(pending):
-                remaining = deadline - time.monotonic()
-                replies = self._status_of(name, trial, timeout=max(0.05, min(1.0, remaining)))
-                if any(r.header.trial == trial for r in replies):
-                    pending.remove(name)
-                elif replies:
-                    last[name] = f"reports trial {replies[0].header.trial}"
-            if not pending:
-                return
-            if time.monotonic() >= deadline:
-                who = ", ".join(f"{name} ({last[name]})" for name in pending)
-                raise RunError(f"trial {trial}: barrier timed out after {self.config.barrier_timeout_s:.0f} s; "
-                               f"not at trial {trial}: {who}")
-            time.sleep(0.005)
+        def why_not(replies: list) -> str | None:
+            if any(r.header.trial == trial for r in replies):
+                return None
+            return f"reports trial {replies[0].header.trial}" if replies else "no reply"
+
+        if waiting := self._poll_status(trial, why_not):
+            who = ", ".join(f"{name} ({why})" for name, why in waiting.items())
+            raise RunError(f"trial {trial}: barrier timed out after {self.config.barrier_timeout_s:.0f} s; "
+                           f"not at trial {trial}: {who}")
 
     def reset(self, spec: TrialSpec) -> None:
         replies = self.bus.query(T.RESET, spec.reset_request(self.robot), timeout=self.config.reset_timeout_s)
