@@ -57,13 +57,14 @@ def nearest_module_exemplar(learner: Learner, x: np.ndarray) -> dict | None:
     owned = np.flatnonzero(net.owner >= 0)
     if owned.size == 0:
         return None
-    ratio = net.distances(x, owned) / net.widths()[owned]
+    widths = net.widths()
+    ratio = net.distances(x, owned) / widths[owned]
     k = int(owned[np.argmin(ratio)])
     out = {"widths": float(ratio.min())}
     for name, part in PARTS.items():
         only = net.V[k].copy()
         only[part] = x[part]
-        out[name] = float(net.distances(only, np.array([k]))[0] / net.widths()[k])
+        out[name] = float(net.distances(only, np.array([k]))[0] / widths[k])
     return out
 
 
