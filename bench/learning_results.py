@@ -19,9 +19,11 @@ from multiprocessing import Pool
 
 import numpy as np
 
+from runtime import settings
 from runtime.settings import parse_setting
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
+from services.simulator.config import SimConfig
 from services.simulator.core import trial_seed
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
@@ -58,12 +60,14 @@ def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, s
 
 
 def run_seed(args: tuple) -> list[dict]:
-    """One seed's trials: ``(world, seed, trials, max_steps, noise_scale[, LearnerConfig])``; a row per trial."""
-    world_name, seed, trials, max_steps, noise, *config = args
+    """One seed's trials: ``(world, seed, trials, max_steps, noise_scale[, LearnerConfig[, SimConfig]])``; a row
+    per trial."""
+    world_name, seed, trials, max_steps, noise, *configs = args
+    config, sim = (list(configs) + [None, None])[:2]
     world = load_world(world_name)
     oracle = oracle_length_m(world)
-    robot = LocalRobot(world, seed=seed, noise_scale=noise)
-    learner = Learner(config[0] if config else None, rng=np.random.default_rng(seed))
+    robot = LocalRobot(world, seed=seed, noise_scale=noise, sim=sim)
+    learner = Learner(config, rng=np.random.default_rng(seed))
     rows = []
     try:
         for trial in range(1, trials + 1):
@@ -89,20 +93,39 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--noise-scale", type=float, default=1.0)
+    parser.add_argument("--sim", type=_sim_setting, action="append", default=[], metavar="KEY=VALUE",
+                        help="a simulator setting for every run, e.g. ir_noise=0 (services/simulator/config.py)")
     parser.add_argument("--workers", type=int, default=2)
 
 
-def _setting(text: str) -> tuple[str, object]:
-    """``KEY=VALUE`` as a learner setting, checked here (an unknown key is a usage error, not a worker's)."""
+def sim_config(args: argparse.Namespace) -> SimConfig:
+    """The simulator's configuration with the ``--sim`` settings applied."""
+    return _with_sim_settings(dict(args.sim))
+
+
+def _checked_setting(text: str, apply: Callable[[dict], object]) -> tuple[str, object]:
+    """``KEY=VALUE`` as a setting of ``config``, checked here (an unknown key is a usage error, not a worker's)."""
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE")
     value = parse_setting(raw)
     try:
-        LearnerConfig().with_overrides({key: value})
+        apply({key: value})
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return key, value
+
+
+def _setting(text: str) -> tuple[str, object]:
+    return _checked_setting(text, LearnerConfig().with_overrides)
+
+
+def _sim_setting(text: str) -> tuple[str, object]:
+    return _checked_setting(text, _with_sim_settings)
+
+
+def _with_sim_settings(overrides: dict) -> SimConfig:
+    return settings.with_settings(SimConfig(), overrides, "simulator")
 
 
 def add_set_argument(parser: argparse.ArgumentParser) -> None:
@@ -117,11 +140,12 @@ def main() -> None:
     add_run_arguments(parser)
     parser.add_argument("--json", help="also write every trial's row to this file")
     args = parser.parse_args()
-    jobs = [(args.world, s, args.trials, args.max_steps, args.noise_scale) for s in args.seeds]
+    jobs = [(args.world, s, args.trials, args.max_steps, args.noise_scale, None, sim_config(args)) for s in args.seeds]
     with Pool(args.workers) as pool:
         results = pool.map(run_seed, jobs)
     oracle = oracle_length_m(load_world(args.world))
-    print(f"world {args.world}, oracle {oracle:.2f} m, noise x{args.noise_scale}, max {args.max_steps} steps")
+    print(f"world {args.world}, oracle {oracle:.2f} m, noise x{args.noise_scale}"
+          f"{', sim ' + str(dict(args.sim)) if args.sim else ''}, max {args.max_steps} steps")
     print("seed  " + " ".join(f"t{t:<4d}" for t in range(1, args.trials + 1)) + "  coll(8-10)")
     last = min(10, args.trials)
     good = 0

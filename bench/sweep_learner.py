@@ -57,10 +57,12 @@ SWEEP: dict[str, list] = {
 }
 
 
-def run_seed(job: tuple[dict, str, int, int, int, float]) -> list[dict]:
-    """One seed's trials, exactly as bench/learning_results.py runs them, with a configuration's overrides."""
-    overrides, world_name, seed, trials, max_steps, noise = job
-    return learning_results.run_seed((world_name, seed, trials, max_steps, noise, LearnerConfig().with_overrides(overrides)))
+def run_seed(job: tuple) -> list[dict]:
+    """One seed's trials, exactly as bench/learning_results.py runs them, with a configuration's overrides:
+    ``(overrides, world, seed, trials, max_steps, noise_scale, SimConfig)``."""
+    overrides, world_name, seed, trials, max_steps, noise, sim = job
+    return learning_results.run_seed((world_name, seed, trials, max_steps, noise,
+                                      LearnerConfig().with_overrides(overrides), sim))
 
 
 def summary(results: list[list[dict]]) -> dict:
@@ -88,11 +90,13 @@ def main() -> None:
     for name in names:
         for value in SWEEP[name]:
             configs.append((name, value, {**base, name: value}))
-    jobs = [(cfg, args.world, s, args.trials, args.max_steps, args.noise_scale) for _, _, cfg in configs
+    sim = learning_results.sim_config(args)
+    jobs = [(cfg, args.world, s, args.trials, args.max_steps, args.noise_scale, sim) for _, _, cfg in configs
             for s in args.seeds]
     oracle = oracle_length_m(load_world(args.world))
     print(f"world {args.world}, oracle {oracle:.2f} m, seeds {args.seeds[0]}..{args.seeds[-1]}, "
-          f"{args.trials} trials, noise x{args.noise_scale}, overrides {base or 'none'}")
+          f"{args.trials} trials, noise x{args.noise_scale}{', sim ' + str(dict(args.sim)) if args.sim else ''}, "
+          f"overrides {base or 'none'}")
     half = args.trials // 2 + 1
     print(f"{'constant':17s} {'value':>8s}  t1     t{half}-{args.trials}  t{args.trials}   <=1.15  good  limit  collisions")
     with Pool(args.workers, maxtasksperchild=4) as pool:
