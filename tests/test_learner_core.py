@@ -29,7 +29,7 @@ HAND = dataclasses.replace(CFG, metric_cap=1.0, goal_weight=1.0, metric_scale=1.
                            inherit_b=False, sigma_floor=0.05, sigma_per_count=0.1, sigma_max=0.5, k_d=0.2,
                            k_z=-1.0, backward_eta=None, d_max=1.5, delta_tolerance=0.0, as_step_max=0.5,
                            neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False, borrow_margin=0.0,
-                           grow_from_neighbours=False,
+                           grow_from_neighbours=False, neighbours_beyond_fields=False,
                            reflex=dataclasses.replace(CFG.reflex, remember_bumps=False))
 
 
@@ -144,16 +144,23 @@ def _unexperienced_next_to(pa_m: int, b_m: float, margin: float, ranges_m=5.0):
     return learner, learner.observe(open_obs(x, dist=5.0)), m
 
 
-def test_no_neighbour_lends_its_pa_where_no_exemplar_is_active():
-    cfg = dataclasses.replace(HAND, neighbour_scale=2.0, grow_from_neighbours=True, borrow_margin=3.0)
+@pytest.mark.parametrize("beyond_fields", [False, True])
+def test_where_no_exemplar_is_active_a_neighbour_lends_its_pa_only_beyond_fields(beyond_fields):
+    cfg = dataclasses.replace(HAND, neighbour_scale=2.0, grow_from_neighbours=True, borrow_margin=3.0,
+                              neighbours_beyond_fields=beyond_fields)
     learner = Learner(cfg, np.random.default_rng(0))
     x = situation()
     m = learner.net.new_module(2, -1.0)
-    learner.net.add_exemplar(x + 0.75 / np.sqrt(40), m)  # a neighbour, but its field does not reach x
+    learner.net.add_exemplar(x + 0.75 / np.sqrt(40), m)  # 1.5 field widths away: its field does not reach x
     learner.start_trial()
     out = learner.observe(open_obs(x, dist=5.0))
-    assert out.grew and out.decision.source == "reflex" and out.decision.direction_deg == 0.0
-    assert out.decision.reason == "unexperienced"
+    assert out.grew and learner.net.n_exemplars == 2  # unexperienced (V.A): x is a new exemplar either way
+    if beyond_fields:  # the reflex's b_f ~ -5.6; the neighbour's -1 beats it by more than the margin
+        assert out.decision.source == "network" and out.decision.direction_deg == pytest.approx(45.0)
+        assert out.decision.reason == "grown_from_neighbour" and out.decision.module != m
+    else:
+        assert out.decision.source == "reflex" and out.decision.direction_deg == 0.0
+        assert out.decision.reason == "unexperienced"
 
 
 def test_next_to_a_free_exemplar_growth_takes_a_clearly_better_neighbours_safe_pa():

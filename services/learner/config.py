@@ -115,15 +115,21 @@ class LearnerConfig:
     #: knowledge of nearby places guides the action while classification stays narrow (docs/learner.md).
     neighbour_scale: float = 2.0
     #: [ours] the neighbour's pa is borrowed only if its b_m beats the winner's b_j by more than this (the
-    #: cost of 6-10 steps); else pa_j. With the bare argmax over the neighbours' b, which each trial's
-    #: backward update reshuffles, a learned route changed from its first step (docs/learner.md).
-    borrow_margin: float = 3.0
+    #: cost of 13-20 steps); else pa_j. With the bare argmax over the neighbours' b, which each trial's
+    #: backward update reshuffles, a learned route changed from its first step (docs/learner.md). 4 rather
+    #: than 3 since neighbours lend beyond the fields too (neighbours_beyond_fields), where they are more.
+    borrow_margin: float = 4.0
     #: [ours] IV.B's neighbours in V.A: when a free exemplar (left where a module did rather badly, VI.C) is
     #: the nearest to an unexperienced situation, a neighbouring module whose b_m beats the reflex move's
     #: estimate b_f by more than borrow_margin lends its pa_m (if safe) to the module that takes the free
-    #: exemplar; else the reflex's move, as the paper. (With no exemplar active there are no neighbours:
-    #: borrowing there too measured no better, with more collisions; docs/learner.md.)
+    #: exemplar; else the reflex's move, as the paper.
     grow_from_neighbours: bool = True
+    #: [ours] IV.B's neighbours are found even where no exemplar's field contains the situation, so that growth
+    #: (grow_from_neighbours) may take a clearly better neighbour's pa there too. The body's true path spreads
+    #: by a few cm from trial to trial (dead-reckoning errors), enough below the doorway to leave every field
+    #: of the earlier trials; the neighbours a field width or so away then know the way better than the
+    #: reflexes (docs/learner.md: with borrow_margin 4, 444 of 720 seeds good against 389).
+    neighbours_beyond_fields: bool = True
     sigma_per_count: float = 0.3  # [ours] sigma = sigma_floor + sigma_per_count * c_j (normalised)
     sigma_floor: float = 0.0  # [ours] sigma ~ c_j would be 0 at c_j = 0; eq. 8 needs sigma > 0
     sigma_max: float = 1.0  # [ours] +-22.5 deg: s still reaches the neighbouring prototypical actions

@@ -112,12 +112,14 @@ class Network:
             return Classification.none()
         ratio = self.distances(x) / self.widths()  # distance in field widths
         a = self.activations(x, ratio)
-        if a.max() <= 0.0:
-            return Classification.none(a)
-        best = int(np.argmax(a))
         owner = self.owner
-        classifying = np.unique(owner[(a > 0.0) & (owner >= 0)])
         neighbours = np.unique(owner[(ratio < self.config.neighbour_scale) & (owner >= 0)])
+        if a.max() <= 0.0:  # no field contains x: no winner, and neighbours only if config.neighbours_beyond_fields
+            if not self.config.neighbours_beyond_fields:
+                return Classification.none(a)
+            return Classification(a, None, None, np.zeros(0, dtype=np.int64), neighbours)
+        best = int(np.argmax(a))
+        classifying = np.unique(owner[(a > 0.0) & (owner >= 0)])
         winner = int(owner[best]) if owner[best] >= 0 else None
         return Classification(a, winner, best, classifying, neighbours)
 
