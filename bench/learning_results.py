@@ -104,7 +104,8 @@ def sim_config(args: argparse.Namespace) -> SimConfig:
 
 
 def _checked_setting(text: str, apply: Callable[[dict], object]) -> tuple[str, object]:
-    """``KEY=VALUE`` as a setting of ``config``, checked here (an unknown key is a usage error, not a worker's)."""
+    """``KEY=VALUE`` as a setting that ``apply`` accepts, checked here (an unknown key is a usage error, not a
+    worker's)."""
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE")
