@@ -120,9 +120,9 @@ class LearnerConfig:
     #: than 3 since neighbours lend beyond the fields too (neighbours_beyond_fields), where they are more.
     borrow_margin: float = 4.0
     #: [ours] IV.B's neighbours in V.A: when a free exemplar (left where a module did rather badly, VI.C) is
-    #: the nearest to an unexperienced situation, a neighbouring module whose b_m beats the reflex move's
-    #: estimate b_f by more than borrow_margin lends its pa_m (if safe) to the module that takes the free
-    #: exemplar; else the reflex's move, as the paper.
+    #: the nearest to an unexperienced situation (or, with neighbours_beyond_fields, no exemplar is active),
+    #: a neighbouring module whose b_m beats the reflex move's estimate b_f by more than borrow_margin lends
+    #: its pa_m (if safe) to the module that grows there; else the reflex's move, as the paper.
     grow_from_neighbours: bool = True
     #: [ours] IV.B's neighbours are found even where no exemplar's field contains the situation, so that growth
     #: (grow_from_neighbours) may take a clearly better neighbour's pa there too. The body's true path spreads
