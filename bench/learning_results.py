@@ -19,7 +19,6 @@ from multiprocessing import Pool
 
 import numpy as np
 
-from runtime import settings
 from runtime.settings import parse_setting
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
@@ -63,7 +62,8 @@ def run_seed(args: tuple) -> list[dict]:
     """One seed's trials: ``(world, seed, trials, max_steps, noise_scale[, LearnerConfig[, SimConfig]])``; a row
     per trial."""
     world_name, seed, trials, max_steps, noise, *configs = args
-    config, sim = (list(configs) + [None, None])[:2]
+    config = configs[0] if configs else None
+    sim = configs[1] if len(configs) > 1 else None
     world = load_world(world_name)
     oracle = oracle_length_m(world)
     robot = LocalRobot(world, seed=seed, noise_scale=noise, sim=sim)
@@ -100,7 +100,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 def sim_config(args: argparse.Namespace) -> SimConfig:
     """The simulator's configuration with the ``--sim`` settings applied."""
-    return _with_sim_settings(dict(args.sim))
+    return SimConfig().with_overrides(dict(args.sim))
 
 
 def _checked_setting(text: str, apply: Callable[[dict], object]) -> tuple[str, object]:
@@ -122,11 +122,7 @@ def _setting(text: str) -> tuple[str, object]:
 
 
 def _sim_setting(text: str) -> tuple[str, object]:
-    return _checked_setting(text, _with_sim_settings)
-
-
-def _with_sim_settings(overrides: dict) -> SimConfig:
-    return settings.with_settings(SimConfig(), overrides, "simulator")
+    return _checked_setting(text, SimConfig().with_overrides)
 
 
 def add_set_argument(parser: argparse.ArgumentParser) -> None:

@@ -74,3 +74,11 @@ def test_every_service_reads_its_settings_the_same_way(read, prefix, field_name,
     assert getattr(read({prefix + field_name: raw, "elsewhere.x": "1"}), field_name) == expected
     with pytest.raises(ValueError, match=f"unknown .* setting '{prefix}no_such_field'; known: .*{field_name}"):
         read({prefix + "no_such_field": "1"})
+
+
+@pytest.mark.parametrize("config, field_name, value", [(SimConfig(), "ir_noise", 0.0),
+                                                        (LearnerConfig(), "borrow_margin", 2.5)])
+def test_a_config_with_overrides_applies_typed_values_and_names_unknown_fields(config, field_name, value):
+    assert getattr(config.with_overrides({field_name: value}), field_name) == value
+    with pytest.raises(ValueError, match=f"unknown .* setting 'no_such_field'; known: .*{field_name}"):
+        config.with_overrides({"no_such_field": 1})

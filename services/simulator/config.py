@@ -64,6 +64,11 @@ class SimConfig:
     #: Realtime: the longest a sub-step may stay unanswered.
     verdict_timeout_s: float = 2.0
 
+    def with_overrides(self, overrides: dict, prefix: str = "") -> SimConfig:
+        """This configuration with ``{"<field>": value}`` applied (:func:`runtime.settings.with_settings`: an
+        unknown field or a value of the wrong kind is an error naming the known ones)."""
+        return settings.with_settings(self, overrides, "simulator", prefix)
+
     @classmethod
     def from_extra(cls, extra: dict[str, str], prefix: str = "sim.") -> SimConfig:
         """The defaults with the ``sim.<field>=<value>`` entries of ``ServiceOptions.extra`` (runtime/settings.py)."""
