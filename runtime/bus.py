@@ -44,6 +44,7 @@ class Bus:
         self._work: queue.Queue[tuple[Callable[..., None], tuple] | None] = queue.Queue()
         self._worker = threading.Thread(target=self._run_worker, name=f"bus-{service}", daemon=True)
         self._closed = False
+        self._stopping = threading.Event()  # ends the liveliness resync
         self.errors: list[BaseException] = []
         self._worker.start()
 
@@ -146,16 +147,51 @@ class Bus:
         """Declare ``teseo/<robot>/alive/<service>`` for as long as this bus lives."""
         self._declared.append(self.session.liveliness().declare_token(self.alive_key(self.service)))
 
-    def watch_alive(self, on_change: Callable[[str, bool], None]) -> None:
-        """``on_change(service, alive)`` for every token under ``alive/`` (current ones included), serially."""
+    def watch_alive(self, on_change: Callable[[str, bool], None], resync_s: float = 1.0) -> None:
+        """``on_change(service, alive)`` for every token under ``alive/`` (current ones included), serially.
+
+        A history subscriber through a router can miss a token declared at the same moment (seen
+        once in a fresh-clone test run: safety never saw the learner). So every ``resync_s`` a
+        liveliness query re-reads the tokens, and one that is there but not known alive is
+        reported -- unless a liveliness change arrived while the query ran (then the next one
+        decides). Tokens the query does not find are left to the subscriber's DELETE.
+        """
         prefix = self.alive_key("")
+        known: dict[str, bool] = {}  # touched on the worker thread only
+        samples = [0]  # liveliness samples received so far (Zenoh's thread writes, the resync reads)
+
+        def deliver(service: str, alive: bool) -> None:
+            known[service] = alive
+            on_change(service, alive)
 
         def on_sample(sample: zenoh.Sample) -> None:
+            samples[0] += 1
             service = str(sample.key_expr)[len(prefix):]
-            self._work.put((on_change, (service, sample.kind == zenoh.SampleKind.PUT)))
+            self._work.put((deliver, (service, sample.kind == zenoh.SampleKind.PUT)))
+
+        def reconcile(found: list[str], samples_before: int) -> None:
+            if samples[0] != samples_before:
+                return
+            for service in found:
+                if not known.get(service, False):
+                    log.warning("%s: liveliness of %r found by query, missed by the subscriber",
+                                self.service, service)
+                    deliver(service, True)
+
+        def resync() -> None:
+            while not self._stopping.wait(resync_s):
+                before = samples[0]
+                try:
+                    replies = self.session.liveliness().get(self.alive_key("**"), timeout=resync_s)
+                    found = [str(r.ok.key_expr)[len(prefix):] for r in replies if r.ok is not None]
+                except Exception:  # the session closed under us
+                    return
+                self._work.put((reconcile, (found, before)))
 
         self._declared.append(self.session.liveliness().declare_subscriber(
             self.alive_key("**"), on_sample, history=True))
+        if resync_s > 0:
+            threading.Thread(target=resync, name=f"alive-{self.service}", daemon=True).start()
 
     # -- the worker -------------------------------------------------------------
     def call_soon(self, fn: Callable[..., None], *args) -> None:
@@ -184,6 +220,7 @@ class Bus:
         if self._closed:
             return
         self._closed = True
+        self._stopping.set()
         for entity in [*reversed(self._declared), *self._publishers.values()]:
             with contextlib.suppress(Exception):  # already gone with the session
                 entity.undeclare()

@@ -58,3 +58,46 @@ def test_liveliness_and_queries(router_endpoint):
         worker.close()
         assert _wait(lambda: ("worker", False) in seen)
         watcher.close()
+
+
+class _SessionWithoutHistory:
+    """A real session whose liveliness subscribers get no history: a token declared before the
+    subscriber is missed, as a history subscriber through a router once missed one."""
+
+    def __init__(self, session):
+        self._session = session
+
+    def __getattr__(self, name):
+        return getattr(self._session, name)
+
+    def liveliness(self):
+        real = self._session.liveliness()
+
+        class Liveliness:
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+            def declare_subscriber(self, key, handler, history=False):
+                return real.declare_subscriber(key, handler, history=False)
+
+        return Liveliness()
+
+
+def test_a_token_the_liveliness_subscriber_missed_is_found_by_the_resync(router_endpoint):
+    with zenoh.open(load_config("local", connect=[router_endpoint])) as s1, \
+            zenoh.open(load_config("local", connect=[router_endpoint])) as s2:
+        worker = Bus(s2, "r1", "worker")
+        worker.declare_alive()
+        time.sleep(0.3)  # the token is at the router before anyone watches
+        lossy = _SessionWithoutHistory(s1)
+        deaf, watcher = Bus(lossy, "r1", "deaf"), Bus(lossy, "r1", "watcher")
+        missed, seen = [], []
+        deaf.watch_alive(lambda service, alive: missed.append((service, alive)), resync_s=0)
+        watcher.watch_alive(lambda service, alive: seen.append((service, alive)), resync_s=0.3)
+        assert _wait(lambda: seen == [("worker", True)])
+        time.sleep(1.0)  # later queries find it again: reported once
+        assert seen == [("worker", True)] and missed == []  # without the resync it stays unseen
+        worker.close()
+        assert _wait(lambda: seen == [("worker", True), ("worker", False)])
+        deaf.close()
+        watcher.close()
