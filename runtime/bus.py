@@ -158,19 +158,20 @@ class Bus:
         """
         prefix = self.alive_key("")
         known: dict[str, bool] = {}  # touched on the worker thread only
-        samples = [0]  # liveliness samples received so far (Zenoh's thread writes, the resync reads)
+        samples_seen = 0  # liveliness samples so far (Zenoh's thread counts, the resync compares)
 
         def deliver(service: str, alive: bool) -> None:
             known[service] = alive
             on_change(service, alive)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            samples[0] += 1
+            nonlocal samples_seen
+            samples_seen += 1
             service = str(sample.key_expr)[len(prefix):]
             self._work.put((deliver, (service, sample.kind == zenoh.SampleKind.PUT)))
 
-        def reconcile(found: list[str], samples_before: int) -> None:
-            if samples[0] != samples_before:
+        def reconcile(found: list[str], seen_before: int) -> None:
+            if samples_seen != seen_before:
                 return
             for service in found:
                 if not known.get(service, False):
@@ -180,7 +181,7 @@ class Bus:
 
         def resync() -> None:
             while not self._stopping.wait(resync_s):
-                before = samples[0]
+                before = samples_seen
                 try:
                     replies = self.session.liveliness().get(self.alive_key("**"), timeout=resync_s)
                     found = [str(r.ok.key_expr)[len(prefix):] for r in replies if r.ok is not None]
