@@ -185,7 +185,7 @@ class Bus:
                 try:
                     replies = self.session.liveliness().get(self.alive_key("**"), timeout=resync_s)
                     found = [str(r.ok.key_expr)[len(prefix):] for r in replies if r.ok is not None]
-                except Exception:  # the session closed under us
+                except zenoh.ZError:  # the session closed under us
                     return
                 self._work.put((reconcile, (found, before)))
 
