@@ -103,6 +103,11 @@ def sim_config(args: argparse.Namespace) -> SimConfig:
     return SimConfig().with_overrides(dict(args.sim))
 
 
+def sim_label(args: argparse.Namespace) -> str:
+    """``", sim {...}"`` for a header line when ``--sim`` settings were given, else ``""``."""
+    return f", sim {dict(args.sim)}" if args.sim else ""
+
+
 def _checked_setting(text: str, apply: Callable[[dict], object]) -> tuple[str, object]:
     """``KEY=VALUE`` as a setting that ``apply`` accepts, checked here (an unknown key is a usage error, not a
     worker's)."""
@@ -142,7 +147,7 @@ def main() -> None:
         results = pool.map(run_seed, jobs)
     oracle = oracle_length_m(load_world(args.world))
     print(f"world {args.world}, oracle {oracle:.2f} m, noise x{args.noise_scale}"
-          f"{', sim ' + str(dict(args.sim)) if args.sim else ''}, max {args.max_steps} steps")
+          f"{sim_label(args)}, max {args.max_steps} steps")
     print("seed  " + " ".join(f"t{t:<4d}" for t in range(1, args.trials + 1)) + "  coll(8-10)")
     last = min(10, args.trials)
     good = 0

@@ -96,7 +96,7 @@ def main() -> None:
             for s in args.seeds]
     oracle = oracle_length_m(load_world(args.world))
     print(f"world {args.world}, oracle {oracle:.2f} m, seeds {args.seeds[0]}..{args.seeds[-1]}, "
-          f"{args.trials} trials, noise x{args.noise_scale}{', sim ' + str(dict(args.sim)) if args.sim else ''}, "
+          f"{args.trials} trials, noise x{args.noise_scale}{learning_results.sim_label(args)}, "
           f"overrides {base or 'none'}")
     half = args.trials // 2 + 1
     print(f"{'constant':17s} {'value':>8s}  t1     t{half}-{args.trials}  t{args.trials}   <=1.15  good  limit  collisions")
