@@ -4,9 +4,10 @@ For every late trial (the last ``--late``) that drives into the dead-end strip e
 (``bench/late_trials.py``'s zones), the three steps up to the entry: where the body got to (true
 position), which rule chose the step (``Decision.reason``), the winning module's b_j and pa_j (as an
 absolute heading, degrees counter-clockwise from +x), the reflexes' estimate b_f of their own move,
-how far the nearest exemplar was (field widths; 1 or more: no field contains the situation) and the
-best IV.B neighbours (b_m, pa_m as a heading, widths away). The network is looked at just before it
-decides, so the reflex's estimate ignores this step's fresh bump memory.
+how far the nearest exemplar of a module was (field widths, as ``bench/late_trials.py`` measures it;
+1 or more: no module's field contains the situation) and the best IV.B neighbours (b_m, pa_m as a
+heading, widths away). The network is looked at just before it decides, so the reflex's estimate
+ignores this step's fresh bump memory.
 
     .venv/bin/python bench/strip_entries.py --seeds 0-29 --trials 10 [--late 3] [--set KEY=VALUE ...]
 """
@@ -41,16 +42,17 @@ def what_the_network_knew(learner: Learner, obs: Observation) -> dict | None:
     step_deg = learner.config.direction_step_deg
     cls = net.classify(obs.x)
     ratio = net.distances(obs.x) / net.widths()
+    nearest = late_trials.nearest_module_exemplar(learner, obs.x)
     neighbours = sorted(((float(net.b[m]), heading(obs, int(net.pa[m]), step_deg), float(ratio[net.owner == m].min()))
                          for m in cls.neighbours), reverse=True)
     winner = cls.winner
     return {"winner": None if winner is None else (float(net.b[winner]), heading(obs, int(net.pa[winner]), step_deg)),
             "b_f": learner._estimate_b(obs.x, obs, learner._reflex_direction(obs.x, obs)),
-            "nearest": float(ratio.min()), "neighbours": neighbours[:4]}
+            "nearest": nearest["widths"] if nearest else float("nan"), "neighbours": neighbours[:4]}
 
 
-def run_seed(job: tuple[int, int, int, dict]) -> list[tuple[int, int, list]]:
-    seed, trials, late, overrides = job
+def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]]:
+    seed, trials, max_steps, late, overrides = job
     robot = LocalRobot(load_world(late_trials.WORLD), seed=seed)
     learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
     entries = []
@@ -68,7 +70,7 @@ def run_seed(job: tuple[int, int, int, dict]) -> list[tuple[int, int, list]]:
                     seen["entered"] = True
                     entries.append((seed, trial, seen["steps"][-3:]))
 
-            learning_results.run_trial(robot, learner, trial, 400, seed, on_step, on_observe)
+            learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
     finally:
         robot.close()
     return entries
@@ -79,10 +81,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-29"))
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--late", type=int, default=3)
+    parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--workers", type=int, default=2)
     learning_results.add_set_argument(parser)
     args = parser.parse_args()
-    jobs = [(s, args.trials, args.late, dict(args.set)) for s in args.seeds]
+    jobs = [(s, args.trials, args.max_steps, args.late, dict(args.set)) for s in args.seeds]
     with Pool(args.workers) as pool:
         for entries in pool.map(run_seed, jobs):
             for seed, trial, steps in entries:
