@@ -150,12 +150,14 @@ def main() -> None:
           f"{sim_label(args)}, max {args.max_steps} steps")
     print("seed  " + " ".join(f"t{t:<4d}" for t in range(1, args.trials + 1)) + "  coll(8-10)")
     last = min(10, args.trials)
-    good = 0
+    good, never = 0, 0
     for rows in results:
         late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
         cells = " ".join(f"{r['ratio']:5.2f}" + ("" if r["reached"] else "!") for r in rows)
         print(f"{rows[0]['seed']:>4}  {cells}  {late}")
-        good += rows[last - 1]["ratio"] <= 1.15 and late == 0
+        is_good = rows[last - 1]["ratio"] <= 1.15 and late == 0
+        good += is_good
+        never += not is_good and min(r["ratio"] for r in rows[:last]) > 1.15
     reached = sum(r["reached"] for rows in results for r in rows)
     total = sum(len(rows) for rows in results)
     first = [rows[0]["ratio"] for rows in results]
@@ -165,6 +167,8 @@ def main() -> None:
           f"/{len(first)} seeds (paper: ~13 m = 1.34x of our oracle)")
     print(f"trial {last}: median {statistics.median(at_last):.2f}x; <= 1.15x with no collision in trials 8-10 "
           f"in {good}/{len(results)} seeds (paper: ~10 m = 1.03x)")
+    print(f"  of the {len(results) - good} others, {never} had no trial within 1.15x in trials 1-{last} (a route "
+          f"never found) and {len(results) - good - never} had one (a route found, then lost or a late collision)")
     within = sum(r["ratio"] <= 1.1 for rows in results for r in rows)
     print(f"trials with a path <= 1.1x the oracle ({1.1 * oracle:.2f} m, bench/deep_rl.py's default bar): "
           f"{within}/{total}")
