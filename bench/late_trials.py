@@ -106,19 +106,28 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
     return rows
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-59"))
+def add_diagnosis_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
+    """The options of a late-trial diagnosis (shared with bench/strip_entries.py); ``seeds``: the default."""
+    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg(seeds))
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--workers", type=int, default=2)
     learning_results.add_set_argument(parser)
+
+
+def diagnosis_jobs(args: argparse.Namespace) -> list[tuple[int, int, int, int, dict]]:
+    """One ``run_seed`` job per seed: ``(seed, trials, max_steps, late, overrides)``."""
+    return [(s, args.trials, args.max_steps, args.late, dict(args.set)) for s in args.seeds]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_diagnosis_arguments(parser, seeds="0-59")
     args = parser.parse_args()
     overrides = dict(args.set)
-    jobs = [(s, args.trials, args.max_steps, args.late, overrides) for s in args.seeds]
     with Pool(args.workers) as pool:
-        rows = [r for seed_rows in pool.map(run_seed, jobs) for r in seed_rows]
+        rows = [r for seed_rows in pool.map(run_seed, diagnosis_jobs(args)) for r in seed_rows]
     late = [r for r in rows if r["late"]]
     missed = [r["ratio"] > 1.15 or not r["reached"] for r in late]
     bad = [r for r, miss in zip(late, missed) if miss]

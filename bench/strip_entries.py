@@ -78,16 +78,10 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-29"))
-    parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--late", type=int, default=3)
-    parser.add_argument("--max-steps", type=int, default=400)
-    parser.add_argument("--workers", type=int, default=2)
-    learning_results.add_set_argument(parser)
+    late_trials.add_diagnosis_arguments(parser, seeds="0-29")
     args = parser.parse_args()
-    jobs = [(s, args.trials, args.max_steps, args.late, dict(args.set)) for s in args.seeds]
     with Pool(args.workers) as pool:
-        for entries in pool.map(run_seed, jobs):
+        for entries in pool.map(run_seed, late_trials.diagnosis_jobs(args)):
             for seed, trial, steps in entries:
                 print(f"seed {seed} trial {trial}")
                 for x, y, reason, knew in steps:
