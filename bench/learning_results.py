@@ -30,11 +30,13 @@ from teseo.local import LocalRobot
 
 
 def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int,
-              on_step: Callable | None = None, on_observe: Callable | None = None) -> dict:
+              on_step: Callable | None = None, on_observe: Callable | None = None, number: int | None = None) -> dict:
     """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did.
     ``on_step(decision, step)`` and ``on_observe(observation)`` (before the learner sees it), if given,
-    see every step (bench/late_trials.py)."""
-    _, _, situation = robot.start_trial(trial, max_steps=max_steps, seed=trial_seed(seed, trial))
+    see every step (bench/late_trials.py). ``number``: the robot's trial number if not ``trial`` (a rerun of
+    trial ``trial``'s seed: the robot refuses a trial number it has had)."""
+    number = trial if number is None else number
+    _, _, situation = robot.start_trial(number, max_steps=max_steps, seed=trial_seed(seed, trial))
     learner.start_trial("learn")
     feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
     while True:

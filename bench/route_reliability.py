@@ -1,0 +1,109 @@
+"""Is a found route lost by the learning that goes on, or by the noise with the same network?
+
+For each seed, the learning run as ``teseo run`` does it; the first trial from ``--from`` on that is
+within 1.15x the oracle with no collision is where the robot found a route, and the learner is copied
+as it was at that trial's end. Every later trial of the run is then rerun from that copy, with the same
+trial seed (the same draws of the sensor and odometry noise), each rerun starting afresh from the copy
+(it learns within the trial, as any trial does, and what it learns is thrown away). The first of them
+is the run's own next trial again (the same network, the same draws), which checks the rerun; from the
+second on, if the reruns are good as often as the run's own trials, the learning after the route was
+found neither loses it nor makes it more reliable: what loses a route is the noise.
+
+    .venv/bin/python bench/route_reliability.py --seeds 0-239 --trials 10 [--from 2] [--set KEY=VALUE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from multiprocessing import Pool
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import learning_results
+import numpy as np
+
+from services.learner.config import LearnerConfig
+from services.learner.core import Learner
+from services.simulator.oracle import oracle_length_m
+from services.simulator.world import load_world
+from teseo.local import LocalRobot
+
+WORLD = "office_corridor"
+BAR = 1.15
+
+
+def is_good(row: dict, oracle: float) -> bool:
+    """The issue's bar for one trial: within 1.15x the oracle, with no collision."""
+    return row["reached"] and row["path_length_m"] / oracle <= BAR and row["collisions"] == 0
+
+
+def run_seed(job: tuple[int, int, int, int, dict]) -> dict:
+    """``(seed, trials, max_steps, first, overrides)`` -> the trial where a route was found (or None) and,
+    for each later trial, whether the run's trial and its rerun from the copy were good."""
+    seed, trials, max_steps, first, overrides = job
+    world = load_world(WORLD)
+    oracle = oracle_length_m(world)
+    robot = LocalRobot(world, seed=seed)
+    learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
+    found, found_at, run = None, None, []
+    try:
+        for trial in range(1, trials + 1):
+            row = learning_results.run_trial(robot, learner, trial, max_steps, seed)
+            if found is not None:
+                run.append(row)
+            elif is_good(row, oracle) and trial >= first:
+                found, found_at = copy.deepcopy(learner), trial
+        rerun = []
+        for k, trial in enumerate(range((found_at or trials) + 1, trials + 1), start=1):
+            row = learning_results.run_trial(robot, copy.deepcopy(found), trial, max_steps, seed, number=trials + k)
+            rerun.append(row)
+    finally:
+        robot.close()
+    same = bool(run) and run[0] == rerun[0]
+    return {"seed": seed, "found_at": found_at, "same_next": same,
+            "run": [is_good(r, oracle) for r in run[1:]], "rerun": [is_good(r, oracle) for r in rerun[1:]]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-59"))
+    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--from", dest="first", type=int, default=2, help="the first trial that may count as found")
+    parser.add_argument("--max-steps", type=int, default=400)
+    parser.add_argument("--workers", type=int, default=2)
+    learning_results.add_set_argument(parser)
+    args = parser.parse_args()
+    jobs = [(s, args.trials, args.max_steps, args.first, dict(args.set)) for s in args.seeds]
+    with Pool(args.workers) as pool:
+        results = pool.map(run_seed, jobs)
+    found = [r for r in results if r["found_at"] is not None]
+    # (trial, the run's trial good, its rerun good) for every trial from the second after a route was found
+    pairs = [(r["found_at"] + k, a, b) for r in found for k, (a, b) in enumerate(zip(r["run"], r["rerun"]), 2)]
+    n = len(pairs)
+    print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, {args.trials} trials, overrides {dict(args.set) or 'none'}")
+    print(f"seeds that found a route (a trial from trial {args.first} on within {BAR}x with no collision): "
+          f"{len(found)}/{len(results)}; found in trial " + ", ".join(
+              f"{t}: {sum(r['found_at'] == t for r in found)}" for t in range(args.first, args.trials + 1)))
+    nexts = [r for r in found if r["found_at"] < args.trials]
+    print(f"the trial after it, rerun from the copy, is the run's own trial again in "
+          f"{sum(r['same_next'] for r in nexts)}/{len(nexts)} seeds")
+    if not n:
+        return
+    run_good, rerun_good = sum(a for _, a, _ in pairs), sum(b for _, _, b in pairs)
+    both = sum(a and b for _, a, b in pairs)
+    print(f"trials from the second after the one that found the route: {n}; within {BAR}x with no collision:")
+    print(f"  the run's own trials (the learning going on):  {run_good} ({run_good / n:.0%})")
+    print(f"  rerun from the network as it was when found:   {rerun_good} ({rerun_good / n:.0%})")
+    print(f"  both good {both}, only the run's {run_good - both}, only the rerun's {rerun_good - both}, "
+          f"neither {n - run_good - rerun_good + both}")
+    by_trial = []
+    for t in range(args.first + 2, args.trials + 1):
+        at = [(a, b) for u, a, b in pairs if u == t]
+        by_trial.append(f"t{t} {sum(a for a, _ in at)}/{sum(b for _, b in at)}/{len(at)}")
+    print("by trial (the run's good / the reruns' good / trials): " + "; ".join(by_trial))
+
+if __name__ == "__main__":
+    main()
