@@ -1,4 +1,4 @@
-"""Is a found route lost by the learning that goes on, or by the noise with the same network?
+"""Is a found route lost by the learning that goes on, by the noise, or never kept by the network?
 
 For each seed, the learning run as ``teseo run`` does it; the first trial from ``--from`` on that is
 within 1.15x the oracle with no collision is where the robot found a route, and the learner is copied
@@ -7,7 +7,7 @@ trial seed (the same draws of the sensor and odometry noise), each rerun startin
 (it learns within the trial, as any trial does, and what it learns is thrown away). The first of them
 is the run's own next trial again (the same network, the same draws), which checks the rerun; from the
 second on, if the reruns are good as often as the run's own trials, the learning after the route was
-found neither loses it nor makes it more reliable: what loses a route is the noise.
+found neither loses it nor makes it more reliable.
 
 ``--rerun-noise-scale 0`` reruns on a body without noise instead (every rerun of a seed is then the
 same trial): how often the network as found follows a route when nothing perturbs it.
@@ -125,13 +125,16 @@ def main() -> None:
     print(f"seeds that found a route (a trial from trial {args.first} on within {BAR}x with no collision): "
           f"{len(found)}/{len(results)}; found in trial " + ", ".join(
               f"{t}: {sum(r['found_at'] == t for r in found)}" for t in range(args.first, args.trials + 1)))
+    if not found:
+        return
     replays = [r["replay"][0] for r in found]
     differ = Counter(step for steps in replays for step in steps if step is not None)
     print(f"the trials that found it: {statistics.mean(r['replay'][1] for r in found):.0%} of their steps the "
           f"reflexes'; replayed to the network at their end, {sum(differ.values())} of "
           f"{sum(len(steps) for steps in replays)} steps would move otherwise, in "
           f"{sum(any(steps) for steps in replays)} seeds; the rule then -> now: " + ", ".join(
-              f"{then}->{now}{'' if same else ' (another module)'} {n}" for (then, now, same), n in differ.most_common()))
+              f"{then}->{now}{'' if same else ' (another module)'} {count}"
+              for (then, now, same), count in differ.most_common()))
     if args.rerun_noise_scale == 1.0:
         nexts = [r for r in found if r["found_at"] < args.trials]
         print(f"the trial after it, rerun from the copy, is the run's own trial again in "
@@ -154,6 +157,7 @@ def main() -> None:
         at = [(a, b) for u, a, b in pairs if u == t]
         by_trial.append(f"t{t} {sum(a for a, _ in at)}/{sum(b for _, b in at)}/{len(at)}")
     print("by trial (the run's good / the reruns' good / trials): " + "; ".join(by_trial))
+
 
 if __name__ == "__main__":
     main()
