@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import copy
+
+import numpy as np
 import pytest
 
+from services.learner.core import Feedback, Learner, Observation
 from services.robot import wrap_deg
 from teseo.local import LocalRobot
 
@@ -49,3 +53,34 @@ def test_same_seed_same_steps():
         return out
 
     assert run() == run()
+
+
+def test_a_learner_copied_before_a_trial_retraces_it_under_a_new_trial_number_and_the_same_seed():
+    """What bench/route_reliability.py's reruns rest on: the robot refuses a trial number it has had, and
+    a new number with the same seed gives the same noise draws, so a copy of the learner retraces the
+    trial it was copied before."""
+    robot = LocalRobot("office_corridor", seed=3)
+    learner = Learner(rng=np.random.default_rng(3))
+    before = copy.deepcopy(learner)
+
+    def trial(number: int, learner: Learner) -> list[tuple[float, float]]:
+        _, _, situation = robot.start_trial(number, max_steps=25, seed=11)
+        learner.start_trial("learn")
+        feedback, path = None, []
+        for _ in range(25):
+            decision = learner.observe(Observation.from_situation(situation), feedback).decision
+            step = robot.step(decision.direction_deg)
+            path.append((step.truth.pose.x, step.truth.pose.y))
+            situation, feedback = step.situation, Feedback.from_reinforcement(step.reinforcement)
+        learner.end_trial()
+        robot.end_trial("step_limit")
+        return path
+
+    try:
+        first = trial(1, learner)
+        with pytest.raises(ValueError, match="refused"):
+            robot.start_trial(1, max_steps=25, seed=11)
+        assert trial(2, before) == first
+        assert learner.net.n_modules > 0  # the trial grew the network: the copy had to grow it the same way
+    finally:
+        robot.close()
