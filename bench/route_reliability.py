@@ -152,6 +152,10 @@ def main() -> None:
     print(f"  seeds whose every rerun was good: {sum(all(r['rerun']) for r in rerun_seeds)} of the "
           f"{len(rerun_seeds)} with a rerun; whose every trial of the run was: "
           f"{sum(all(r['run']) for r in rerun_seeds)}")
+    kept = [r for r in rerun_seeds if not any(r["replay"][0])]
+    moved = [r for r in rerun_seeds if any(r["replay"][0])]
+    print(f"  of them, where the replay moved as the trial did at every step: {sum(all(r['rerun']) for r in kept)}"
+          f" of {len(kept)}; where it moved otherwise somewhere: {sum(all(r['rerun']) for r in moved)} of {len(moved)}")
     by_trial = []
     for t in range(args.first + 2, args.trials + 1):
         at = [(a, b) for u, a, b in pairs if u == t]
