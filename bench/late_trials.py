@@ -30,7 +30,7 @@ from services.learner.config import LearnerConfig
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 WORLD = "office_corridor"  # the zones below are drawn on its map (docs/img/office_corridor.png)
 
@@ -98,7 +98,7 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
                     seen["new_below_door"].append(last["near"])
                 last["zone"] = where
 
-            row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
+            row = run_learning_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
             rows.append({"seed": seed, "trial": trial, "ratio": row["path_length_m"] / oracle,
                          "reached": row["reached"], "late": trial > trials - late, **seen})
     finally:

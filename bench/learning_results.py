@@ -21,43 +21,11 @@ import numpy as np
 
 from runtime.settings import parse_setting
 from services.learner.config import LearnerConfig
-from services.learner.core import Feedback, Learner, Observation
+from services.learner.core import Learner
 from services.simulator.config import SimConfig
-from services.simulator.core import trial_seed
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
-
-
-def run_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int,
-              on_step: Callable | None = None, on_observe: Callable | None = None, number: int | None = None) -> dict:
-    """One learning trial of ``learner`` on ``robot`` (the runner's per-trial seed); what it did.
-    ``on_step(decision, step)`` and ``on_observe(observation)`` (before the learner sees it), if given,
-    see every step (bench/late_trials.py). ``number``: the robot's trial number if not ``trial`` (a rerun of
-    trial ``trial``'s seed: the robot refuses a trial number it has had)."""
-    number = trial if number is None else number
-    _, _, situation = robot.start_trial(number, max_steps=max_steps, seed=trial_seed(seed, trial))
-    learner.start_trial("learn")
-    feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
-    while True:
-        act = n < max_steps and not (feedback is not None and feedback.goal_reached)
-        observation = Observation.from_situation(situation)
-        if on_observe is not None:
-            on_observe(observation)
-        decision = learner.observe(observation, feedback, act).decision
-        if decision is None:
-            break
-        reflex += decision.source == "reflex"
-        step = robot.step(decision.direction_deg)
-        if on_step is not None:
-            on_step(decision, step)
-        path += step.truth.path_m
-        collisions += step.report.collision
-        situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
-    learner.end_trial()
-    reached = bool(feedback is not None and feedback.goal_reached)
-    robot.end_trial("goal" if reached else "step_limit")
-    return {"reached": reached, "steps": n, "path_length_m": path, "collisions": collisions, "reflex_steps": reflex}
+from teseo.local import LocalRobot, run_learning_trial
 
 
 def run_seed(args: tuple) -> list[dict]:
@@ -73,7 +41,7 @@ def run_seed(args: tuple) -> list[dict]:
     rows = []
     try:
         for trial in range(1, trials + 1):
-            row = run_trial(robot, learner, trial, max_steps, seed)
+            row = run_learning_trial(robot, learner, trial, max_steps, seed)
             rows.append({"seed": seed, "trial": trial, **row, "ratio": row["path_length_m"] / oracle,
                          **learner.counts()})
     finally:

@@ -41,7 +41,7 @@ from services.learner.config import LearnerConfig
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 WORLD = "office_corridor"
 BAR = 1.15
@@ -67,7 +67,7 @@ def run_seed(job: tuple[int, int, int, int, dict, float]) -> dict:
         for trial in range(1, trials + 1):
             seen: list = []
             chosen: list = []
-            row = learning_results.run_trial(robot, learner, trial, max_steps, seed, on_observe=seen.append,
+            row = run_learning_trial(robot, learner, trial, max_steps, seed, on_observe=seen.append,
                                              on_step=lambda d, _s, c=chosen: c.append(d))
             if found is not None:
                 run.append(row)
@@ -76,7 +76,7 @@ def run_seed(job: tuple[int, int, int, int, dict, float]) -> dict:
                 replay = replayed(found, seen, chosen), row["reflex_steps"] / row["steps"]
         rerun = []
         for k, trial in enumerate(range((found_at or trials) + 1, trials + 1), start=1):
-            row = learning_results.run_trial(rerunner, copy.deepcopy(found), trial, max_steps, seed,
+            row = run_learning_trial(rerunner, copy.deepcopy(found), trial, max_steps, seed,
                                              number=trials + k)
             rerun.append(row)
     finally:

@@ -23,7 +23,7 @@ import numpy as np
 
 from services.learner.core import Learner
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
         try:
             for trial in range(1, args.trials + 1):
                 chosen: list[tuple[int | None, str]] = []
-                row = learning_results.run_trial(robot, learner, trial, args.max_steps, seed,
+                row = run_learning_trial(robot, learner, trial, args.max_steps, seed,
                                                  on_step=lambda d, _s, c=chosen: c.append((d.module, d.reason)))
                 if trial in args.show:
                     net = learner.net

@@ -22,14 +22,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
-from learning_results import add_set_argument, run_trial, seeds_arg
+from learning_results import add_set_argument, seeds_arg
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Learner
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
 from teseo.experiment import OBSTACLE_WORLD
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 PHASES = (("office_corridor", 15), (OBSTACLE_WORLD, 3), ("office_corridor", 3))
 
@@ -45,7 +45,7 @@ def run_seed(job: tuple[int, int, dict]) -> list[dict]:
         for phase, (name, count) in enumerate(PHASES):
             for _ in range(count):
                 trial += 1
-                row = run_trial(robots[name], learner, trial, max_steps, seed)
+                row = run_learning_trial(robots[name], learner, trial, max_steps, seed)
                 if phase:
                     rows.append({"phase": phase, "ratio": row["path_length_m"] / oracles[name], **row})
     finally:

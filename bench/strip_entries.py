@@ -22,13 +22,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import late_trials
-import learning_results
 import numpy as np
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Learner, Observation
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 
 def heading(obs: Observation, pa: int, step_deg: float) -> int:
@@ -70,7 +69,7 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]
                     seen["entered"] = True
                     entries.append((seed, trial, seen["steps"][-3:]))
 
-            learning_results.run_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
+            run_learning_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
     finally:
         robot.close()
     return entries

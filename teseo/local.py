@@ -5,11 +5,13 @@ body, sensing's coding, safety's gate and emergency routine, the evaluator —
 on the same messages, in the order the control-step protocol fixes. It is what
 parameter sweeps, the Gymnasium environment and the tests use when they want
 TESEO's task without processes; ``tests/test_experiment.py`` checks that a
-Zenoh run gives the same trials.
+Zenoh run gives the same trials. :func:`run_learning_trial` drives the learner
+core through one trial on it, as ``teseo run`` does.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from schemas import (
@@ -24,11 +26,12 @@ from schemas import (
     TrialControl,
 )
 from services.evaluator.core import EvaluatorConfig, EvaluatorCore
+from services.learner.core import Feedback, Learner, Observation
 from services.safety.config import SafetyConfig
 from services.safety.core import SafetyCore
 from services.sensing.core import SensingConfig, SensingCore
 from services.simulator.config import SimConfig
-from services.simulator.core import Body, Reading
+from services.simulator.core import Body, Reading, trial_seed
 from services.simulator.messages import report_message, scan_message, truth_message
 from services.simulator.world import World, load_world
 
@@ -130,3 +133,36 @@ class LocalRobot:
 
     def close(self) -> None:
         self.body.close()
+
+
+def run_learning_trial(robot: LocalRobot, learner: Learner, trial: int, max_steps: int, seed: int,
+                       on_step: Callable | None = None, on_observe: Callable | None = None,
+                       number: int | None = None) -> dict:
+    """One learning trial of the learner core on ``robot``, as ``teseo run`` drives it (the runner's per-trial
+    seed, the step limit, the goal); what it did. ``on_step(decision, step)`` and ``on_observe(observation)``
+    (before the learner sees it), if given, see every step (bench/late_trials.py). ``number``: the robot's
+    trial number if not ``trial`` (a rerun of trial ``trial``'s seed: the robot refuses a trial number it
+    has had)."""
+    number = trial if number is None else number
+    _, _, situation = robot.start_trial(number, max_steps=max_steps, seed=trial_seed(seed, trial))
+    learner.start_trial("learn")
+    feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
+    while True:
+        act = n < max_steps and not (feedback is not None and feedback.goal_reached)
+        observation = Observation.from_situation(situation)
+        if on_observe is not None:
+            on_observe(observation)
+        decision = learner.observe(observation, feedback, act).decision
+        if decision is None:
+            break
+        reflex += decision.source == "reflex"
+        step = robot.step(decision.direction_deg)
+        if on_step is not None:
+            on_step(decision, step)
+        path += step.truth.path_m
+        collisions += step.report.collision
+        situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
+    learner.end_trial()
+    reached = bool(feedback is not None and feedback.goal_reached)
+    robot.end_trial("goal" if reached else "step_limit")
+    return {"reached": reached, "steps": n, "path_length_m": path, "collisions": collisions, "reflex_steps": reflex}

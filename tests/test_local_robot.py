@@ -7,9 +7,9 @@ import copy
 import numpy as np
 import pytest
 
-from services.learner.core import Feedback, Learner, Observation
+from services.learner.core import Learner
 from services.robot import wrap_deg
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 
 
 @pytest.fixture(scope="module")
@@ -63,24 +63,17 @@ def test_a_learner_copied_before_a_trial_retraces_it_under_a_new_trial_number_an
     learner = Learner(rng=np.random.default_rng(3))
     before = copy.deepcopy(learner)
 
-    def trial(number: int, learner: Learner) -> list[tuple[float, float]]:
-        _, _, situation = robot.start_trial(number, max_steps=25, seed=11)
-        learner.start_trial("learn")
-        feedback, path = None, []
-        for _ in range(25):
-            decision = learner.observe(Observation.from_situation(situation), feedback).decision
-            step = robot.step(decision.direction_deg)
-            path.append((step.truth.pose.x, step.truth.pose.y))
-            situation, feedback = step.situation, Feedback.from_reinforcement(step.reinforcement)
-        learner.end_trial()
-        robot.end_trial("step_limit")
-        return path
+    def positions(number: int, learner: Learner) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        run_learning_trial(robot, learner, 1, 25, seed=3, number=number,
+                           on_step=lambda _d, step: out.append((step.truth.pose.x, step.truth.pose.y)))
+        return out
 
     try:
-        first = trial(1, learner)
+        first = positions(1, learner)
         with pytest.raises(ValueError, match="refused"):
             robot.start_trial(1, max_steps=25, seed=11)
-        assert trial(2, before) == first
+        assert len(first) == 25 and positions(2, before) == first
         assert learner.net.n_modules > 0  # the trial grew the network: the copy had to grow it the same way
     finally:
         robot.close()

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from services.learner import checkpoint
-from services.learner.core import Feedback, Learner, Observation
+from services.learner.core import Learner
 from services.robot import NOMAD
 from services.simulator.world import load_world
 from teseo.evaluate import field_points, start_room
 from teseo.experiment import clearance_function
-from teseo.local import LocalRobot
+from teseo.local import LocalRobot, run_learning_trial
 from teseo.plots import plot_policy_field, plot_run
 from teseo.records import RunWriter
 
@@ -53,14 +53,7 @@ def _tiny_checkpoint(directory) -> None:
     """A learner that drove 12 steps from the start (reflexes, growth, some learning), checkpointed."""
     robot = LocalRobot("office_corridor", seed=0)
     learner = Learner(rng=np.random.default_rng(0))
-    learner.start_trial("learn")
-    _, _, situation = robot.start_trial(1, max_steps=12, seed=1)
-    feedback = None
-    for _ in range(12):
-        decision = learner.observe(Observation.from_situation(situation), feedback).decision
-        result = robot.step(decision.direction_deg)
-        situation, feedback = result.situation, Feedback.from_reinforcement(result.reinforcement)
-    learner.end_trial()
+    run_learning_trial(robot, learner, 1, 12, seed=0)
     robot.close()
     checkpoint.save(directory, learner.state())
 
