@@ -159,6 +159,18 @@ def test_odometry_drifts_within_its_configured_bounds():
     assert exact.odom_pose == pytest.approx(exact.true_pose, abs=1e-12)
 
 
+
+def test_a_localised_body_errs_but_its_odometry_reports_the_true_pose():
+    world = _open_world(goal=(50.0, 0.0))
+    localised = _body(world, noise_scale=1.0, seed=11, odom_localised=True)
+    exact = _body(world, noise_scale=0.0)
+    for heading in (20.0, -40.0, 10.0, 60.0, 0.0, -15.0):
+        localised.step(heading)
+        exact.step(heading)
+        assert localised.odom_pose == pytest.approx(localised.true_pose, abs=1e-12)
+    assert np.linalg.norm(np.subtract(localised.true_pose[:2], exact.true_pose[:2])) > 1e-4  # the body still errs
+    assert localised.odom_pose[2] != pytest.approx(-15.0, abs=1e-3)  # and the odometry knows how far it turned
+
 def _run(seed: int) -> tuple[list, list]:
     body = Body(load_world("office_corridor"), seed=seed)
     scans, poses = [], []

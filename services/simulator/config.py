@@ -53,6 +53,9 @@ class SimConfig:
     #: |g| <= odom_heading_error_deg. The odometry believes the commanded heading.
     odom_steer_error: float = 0.01
     odom_heading_error_deg: float = 0.5
+    #: A perfect localiser in place of dead reckoning: the odometry reports the true pose (the body
+    #: still moves with the errors above). Not the paper's robot; it measures what the belief costs.
+    odom_localised: bool = False
 
     # -- obstacle heights for the 3-D scene (only need to exceed sensor_height_m) ----------------
     wall_height_m: float = 1.0
