@@ -160,16 +160,21 @@ def test_odometry_drifts_within_its_configured_bounds():
 
 
 
-def test_a_localised_body_errs_but_its_odometry_reports_the_true_pose():
+def test_a_localised_body_errs_but_its_odometry_reports_the_true_pose_or_heading():
     world = _open_world(goal=(50.0, 0.0))
-    localised = _body(world, noise_scale=1.0, seed=11, odom_localised=True)
+    localised = _body(world, noise_scale=1.0, seed=11, localiser="pose")
+    compass = _body(world, noise_scale=1.0, seed=11, localiser="heading")
     exact = _body(world, noise_scale=0.0)
     for heading in (20.0, -40.0, 10.0, 60.0, 0.0, -15.0):
-        localised.step(heading)
-        exact.step(heading)
+        for body in (localised, compass, exact):
+            body.step(heading)
         assert localised.odom_pose == pytest.approx(localised.true_pose, abs=1e-12)
+        assert compass.odom_pose[2] == pytest.approx(compass.true_pose[2], abs=1e-12)
     assert np.linalg.norm(np.subtract(localised.true_pose[:2], exact.true_pose[:2])) > 1e-4  # the body still errs
     assert localised.odom_pose[2] != pytest.approx(-15.0, abs=1e-3)  # and the odometry knows how far it turned
+    assert np.linalg.norm(np.subtract(compass.odom_pose[:2], compass.true_pose[:2])) > 1e-4  # the encoders' error
+    with pytest.raises(ValueError, match="localiser"):
+        SimConfig(localiser="gps")
 
 def _run(seed: int) -> tuple[list, list]:
     body = Body(load_world("office_corridor"), seed=seed)

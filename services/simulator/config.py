@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 from runtime import settings
 
+LOCALISERS = ("none", "heading", "pose")
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -53,9 +55,10 @@ class SimConfig:
     #: |g| <= odom_heading_error_deg. The odometry believes the commanded heading.
     odom_steer_error: float = 0.01
     odom_heading_error_deg: float = 0.5
-    #: A perfect localiser in place of dead reckoning: the odometry reports the true pose (the body
-    #: still moves with the errors above). Not the paper's robot; it measures what the belief costs.
-    odom_localised: bool = False
+    #: What corrects the dead reckoning after each motion (the body still moves with the errors above):
+    #: "none" (the paper's robot), "heading" (a perfect compass: the odometry's heading is the true one)
+    #: or "pose" (a perfect localiser: the odometry is the true pose). It measures what the belief costs.
+    localiser: str = "none"
 
     # -- obstacle heights for the 3-D scene (only need to exceed sensor_height_m) ----------------
     wall_height_m: float = 1.0
@@ -66,6 +69,10 @@ class SimConfig:
     #: Lockstep: how long the body waits for a sub-step's verdict before it stops (fail-safe).
     #: Realtime: the longest a sub-step may stay unanswered.
     verdict_timeout_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.localiser not in LOCALISERS:
+            raise ValueError(f"SimConfig.localiser must be one of {LOCALISERS}, not {self.localiser!r}")
 
     def with_overrides(self, overrides: dict, prefix: str = "") -> SimConfig:
         """This configuration with ``{"<field>": value}`` applied (:func:`runtime.settings.with_settings`: an

@@ -233,7 +233,7 @@ class Body:
         turn = wrap_deg(heading_deg - self.odom[2])
         true_turn = turn * (1.0 + f * c.odom_steer_error * ns) + g * c.odom_heading_error_deg * ns
         self.truth[2] = wrap_deg(self.truth[2] + true_turn)
-        self.odom[2] = self.truth[2] if c.odom_localised else wrap_deg(heading_deg)
+        self.odom[2] = self.truth[2] if c.localiser != "none" else wrap_deg(heading_deg)
         self._scale = 1.0 + e * c.odom_scale_error * ns
         self._n_sub = max(1, math.ceil(distance_m / c.substep_max_m - 1e-9))
         self._sub_len = distance_m / self._n_sub
@@ -252,7 +252,7 @@ class Body:
     def _translate(self, move: float, sign: float) -> None:
         """Move ``move`` metres along the true heading (sign -1: backwards); odometry integrates its own belief."""
         self.truth[:2] += (sign * move) * self._u
-        if self.config.odom_localised:
+        if self.config.localiser == "pose":
             self.odom[:2] = self.truth[:2]
             return
         o = math.radians(self.odom[2])
