@@ -159,7 +159,6 @@ def test_odometry_drifts_within_its_configured_bounds():
     assert exact.odom_pose == pytest.approx(exact.true_pose, abs=1e-12)
 
 
-
 def test_a_localised_body_errs_but_its_odometry_reports_the_true_pose_or_heading():
     world = _open_world(goal=(50.0, 0.0))
     localised = _body(world, noise_scale=1.0, seed=11, localiser="pose")
@@ -175,6 +174,7 @@ def test_a_localised_body_errs_but_its_odometry_reports_the_true_pose_or_heading
     assert np.linalg.norm(np.subtract(compass.odom_pose[:2], compass.true_pose[:2])) > 1e-4  # the encoders' error
     with pytest.raises(ValueError, match="localiser"):
         SimConfig(localiser="gps")
+
 
 def _run(seed: int) -> tuple[list, list]:
     body = Body(load_world("office_corridor"), seed=seed)
