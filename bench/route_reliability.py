@@ -10,7 +10,8 @@ second on, if the reruns are good as often as the run's own trials, the learning
 found neither loses it nor makes it more reliable.
 
 ``--rerun-noise-scale 0`` reruns on a body without noise instead (every rerun of a seed is then the
-same trial): how often the network as found follows a route when nothing perturbs it.
+same trial): how often the network as found follows a route when nothing perturbs it. ``--learn-noise-scale
+0`` learns on a body without noise and reruns with it: how robust a network is that never met the noise.
 
 The trial that found the route is also replayed: each of its situations is given to a fresh copy of
 the learner as it was at that trial's end, and the tool counts the steps where the network would now
@@ -19,7 +20,7 @@ move otherwise than the trial did, by the rule that chose then and the rule that
 and turn round obstacles), so a reflex's choice may differ for that alone.
 
     .venv/bin/python bench/route_reliability.py --seeds 0-239 --trials 10 [--from 2] [--set KEY=VALUE]
-        [--rerun-noise-scale 0]
+        [--rerun-noise-scale 0] [--learn-noise-scale 0]
 """
 
 from __future__ import annotations
@@ -52,15 +53,15 @@ def is_good(row: dict, oracle: float) -> bool:
     return row["reached"] and row["path_length_m"] / oracle <= BAR and row["collisions"] == 0
 
 
-def run_seed(job: tuple[int, int, int, int, dict, float]) -> dict:
-    """``(seed, trials, max_steps, first, overrides, rerun_noise_scale)`` -> the trial where a route was
-    found (or None) and, for each later trial, whether the run's trial and its rerun from the copy were
-    good."""
-    seed, trials, max_steps, first, overrides, rerun_noise = job
+def run_seed(job: tuple[int, int, int, int, dict, float, float]) -> dict:
+    """``(seed, trials, max_steps, first, overrides, rerun_noise_scale, learn_noise_scale)`` -> the trial
+    where a route was found (or None) and, for each later trial, whether the run's trial and its rerun from
+    the copy were good."""
+    seed, trials, max_steps, first, overrides, rerun_noise, learn_noise = job
     world = load_world(WORLD)
     oracle = oracle_length_m(world)
-    robot = LocalRobot(world, seed=seed)
-    rerunner = robot if rerun_noise == 1.0 else LocalRobot(world, seed=seed, noise_scale=rerun_noise)
+    robot = LocalRobot(world, seed=seed, noise_scale=learn_noise)
+    rerunner = robot if rerun_noise == learn_noise else LocalRobot(world, seed=seed, noise_scale=rerun_noise)
     learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
     found, found_at, run, replay = None, None, [], None
     try:
@@ -110,10 +111,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--rerun-noise-scale", type=float, default=1.0,
                         help="the reruns' noise (1: the run's own draws; 0: a body without noise)")
+    parser.add_argument("--learn-noise-scale", type=float, default=1.0, help="the learning run's noise")
     learning_results.add_set_argument(parser)
     args = parser.parse_args()
-    jobs = [(s, args.trials, args.max_steps, args.first, dict(args.set), args.rerun_noise_scale)
-            for s in args.seeds]
+    jobs = [(s, args.trials, args.max_steps, args.first, dict(args.set), args.rerun_noise_scale,
+             args.learn_noise_scale) for s in args.seeds]
     with Pool(args.workers) as pool:
         results = pool.map(run_seed, jobs)
     found = [r for r in results if r["found_at"] is not None]
@@ -121,7 +123,8 @@ def main() -> None:
     pairs = [(r["found_at"] + k, a, b) for r in found for k, (a, b) in enumerate(zip(r["run"], r["rerun"]), 2)]
     n = len(pairs)
     print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, {args.trials} trials, overrides "
-          f"{dict(args.set) or 'none'}, reruns at noise x{args.rerun_noise_scale}")
+          f"{dict(args.set) or 'none'}, learning at noise x{args.learn_noise_scale}, reruns at noise "
+          f"x{args.rerun_noise_scale}")
     print(f"seeds that found a route (a trial from trial {args.first} on within {BAR}x with no collision): "
           f"{len(found)}/{len(results)}; found in trial " + ", ".join(
               f"{t}: {sum(r['found_at'] == t for r in found)}" for t in range(args.first, args.trials + 1)))
@@ -135,7 +138,7 @@ def main() -> None:
           f"{sum(any(steps) for steps in replays)} seeds; the rule then -> now: " + ", ".join(
               f"{then}->{now}{'' if same else ' (another module)'} {count}"
               for (then, now, same), count in differ.most_common()))
-    if args.rerun_noise_scale == 1.0:
+    if args.rerun_noise_scale == args.learn_noise_scale:
         nexts = [r for r in found if r["found_at"] < args.trials]
         print(f"the trial after it, rerun from the copy, is the run's own trial again in "
               f"{sum(r['same_next'] for r in nexts)}/{len(nexts)} seeds")
