@@ -69,7 +69,7 @@ def run_seed(job: tuple[int, int, int, int, dict, float, float]) -> dict:
             seen: list = []
             chosen: list = []
             row = run_learning_trial(robot, learner, trial, max_steps, seed, on_observe=seen.append,
-                                             on_step=lambda d, _s, c=chosen: c.append(d))
+                                     on_step=lambda d, _s, c=chosen: c.append(d))
             if found is not None:
                 run.append(row)
             elif is_good(row, oracle) and trial >= first:
@@ -77,8 +77,7 @@ def run_seed(job: tuple[int, int, int, int, dict, float, float]) -> dict:
                 replay = replayed(found, seen, chosen), row["reflex_steps"] / row["steps"]
         rerun = []
         for k, trial in enumerate(range((found_at or trials) + 1, trials + 1), start=1):
-            row = run_learning_trial(rerunner, copy.deepcopy(found), trial, max_steps, seed,
-                                             number=trials + k)
+            row = run_learning_trial(rerunner, copy.deepcopy(found), trial, max_steps, seed, number=trials + k)
             rerun.append(row)
     finally:
         robot.close()

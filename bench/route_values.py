@@ -43,7 +43,7 @@ def main() -> None:
             for trial in range(1, args.trials + 1):
                 chosen: list[tuple[int | None, str]] = []
                 row = run_learning_trial(robot, learner, trial, args.max_steps, seed,
-                                                 on_step=lambda d, _s, c=chosen: c.append((d.module, d.reason)))
+                                         on_step=lambda d, _s, c=chosen: c.append((d.module, d.reason)))
                 if trial in args.show:
                     net = learner.net
                     cells = ["R" if m is None else f"{net.b[m] - net.b0[m]:+.0f}{(reason or '?')[0]}"
