@@ -106,14 +106,20 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
     return rows
 
 
-def add_diagnosis_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
-    """The options of a late-trial diagnosis (shared with bench/strip_entries.py); ``seeds``: the default."""
+def add_seed_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
+    """The options of a learning run on WORLD over seeds (shared with bench/route_reliability.py);
+    ``seeds``: the default."""
     parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg(seeds))
     parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--workers", type=int, default=2)
     learning_results.add_set_argument(parser)
+
+
+def add_diagnosis_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
+    """The options of a late-trial diagnosis (shared with bench/strip_entries.py); ``seeds``: the default."""
+    add_seed_arguments(parser, seeds)
+    parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
 
 
 def diagnosis_jobs(args: argparse.Namespace) -> list[tuple[int, int, int, int, dict]]:

@@ -35,7 +35,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import learning_results
+import late_trials
 import numpy as np
 
 from services.learner.config import LearnerConfig
@@ -44,7 +44,7 @@ from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
 from teseo.local import LocalRobot, run_learning_trial
 
-WORLD = "office_corridor"
+WORLD = late_trials.WORLD
 BAR = 1.15
 
 
@@ -103,15 +103,11 @@ def replayed(learner: Learner, seen: list, chosen: list) -> list[tuple[str, str,
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg("0-59"))
-    parser.add_argument("--trials", type=int, default=10)
+    late_trials.add_seed_arguments(parser, seeds="0-59")
     parser.add_argument("--from", dest="first", type=int, default=2, help="the first trial that may count as found")
-    parser.add_argument("--max-steps", type=int, default=400)
-    parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--rerun-noise-scale", type=float, default=1.0,
                         help="the reruns' noise (1: the run's own draws; 0: a body without noise)")
     parser.add_argument("--learn-noise-scale", type=float, default=1.0, help="the learning run's noise")
-    learning_results.add_set_argument(parser)
     args = parser.parse_args()
     jobs = [(s, args.trials, args.max_steps, args.first, dict(args.set), args.rerun_noise_scale,
              args.learn_noise_scale) for s in args.seeds]
