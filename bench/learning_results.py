@@ -107,6 +107,18 @@ def add_set_argument(parser: argparse.ArgumentParser) -> None:
                         help="a learner setting for every run (reflex.<key> for the reflexes)")
 
 
+def is_good(rows: list[dict], last: int) -> bool:
+    """The issue's rule for one seed: trial ``last`` within 1.15x the oracle, no collision in trials 8-10."""
+    late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
+    return rows[last - 1]["ratio"] <= 1.15 and late == 0
+
+
+def never_found(rows: list[dict], good: bool) -> bool:
+    """A seed that misses (not ``good``) with no trial of ``rows`` within 1.15x: a route never found (the
+    others that miss found one, then lost it or collided late)."""
+    return not good and min(r["ratio"] for r in rows) > 1.15
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser)
@@ -125,9 +137,8 @@ def main() -> None:
         late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
         cells = " ".join(f"{r['ratio']:5.2f}" + ("" if r["reached"] else "!") for r in rows)
         print(f"{rows[0]['seed']:>4}  {cells}  {late}")
-        is_good = rows[last - 1]["ratio"] <= 1.15 and late == 0
-        good += is_good
-        never += not is_good and min(r["ratio"] for r in rows[:last]) > 1.15
+        good += is_good(rows, last)
+        never += never_found(rows[:last], is_good(rows, last))
     reached = sum(r["reached"] for rows in results for r in rows)
     total = sum(len(rows) for rows in results)
     first = [rows[0]["ratio"] for rows in results]

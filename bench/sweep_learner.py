@@ -66,12 +66,17 @@ def run_seed(job: tuple) -> list[dict]:
                                       LearnerConfig().with_overrides(overrides), sim))
 
 
+def seed_good(rows: list[dict]) -> bool:
+    """The last trial within 1.15x the oracle, no collision in the last three."""
+    return rows[-1]["ratio"] <= 1.15 and sum(r["collisions"] for r in rows[-3:]) == 0
+
+
 def summary(results: list[list[dict]]) -> dict:
     """Medians over seeds, and over the second half of the trials pooled (one trial's median is noisy)."""
     last = len(results[0])
     ratios = np.array([[r["ratio"] for r in rows] for rows in results])
     late = ratios[:, last // 2:]
-    good = sum(rows[-1]["ratio"] <= 1.15 and sum(r["collisions"] for r in rows[-3:]) == 0 for rows in results)
+    good = sum(seed_good(rows) for rows in results)
     return {"t1": float(np.median(ratios[:, 0])), "late": float(np.median(late)), "last": float(np.median(ratios[:, -1])),
             "late_good": float(np.mean(late <= 1.15)), "good": good, "seeds": len(results),
             "limit": sum(not r["reached"] for rows in results for r in rows),
@@ -110,9 +115,15 @@ def main() -> None:
                   f"{s['good']:2d}/{s['seeds']}  {s['limit']:4d}  {s['collisions']:3d} ({s['late_collisions']} late)",
                   flush=True)
             if not names:
+                lines = []
                 for seed, rows in zip(args.seeds, results):
                     cells = " ".join(f"{r['ratio']:5.2f}{'' if r['reached'] else '!'}" for r in rows)
-                    print(f"  seed {seed:>2}  {cells}  coll {' '.join(str(r['collisions']) for r in rows)}")
+                    lines.append(f"{cells}  coll {' '.join(str(r['collisions']) for r in rows)}")
+                    print(f"  seed {seed:>2}  {lines[-1]}")
+                never = sum(learning_results.never_found(rows, seed_good(rows)) for rows in results)
+                print(f"  of the {s['seeds'] - s['good']} seeds not good, {never} never had a trial within 1.15x "
+                      f"(a route never found) and {s['seeds'] - s['good'] - never} had one (found, then lost or "
+                      f"a late collision); {len(set(lines))} distinct runs (different rows above)")
     print(f"(medians over seeds {args.seeds[0]}..{args.seeds[-1]}; t{half}-{args.trials}: the second half of the trials "
           f"pooled; <=1.15: its share of trials within 1.15x the oracle; good: seeds whose last trial is <= 1.15x "
           f"with no collision in the last three; limit: trials that hit the step limit; collisions: all trials "
