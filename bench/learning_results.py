@@ -137,8 +137,9 @@ def main() -> None:
         late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
         cells = " ".join(f"{r['ratio']:5.2f}" + ("" if r["reached"] else "!") for r in rows)
         print(f"{rows[0]['seed']:>4}  {cells}  {late}")
-        good += is_good(rows, last)
-        never += never_found(rows[:last], is_good(rows, last))
+        ok = is_good(rows, last)
+        good += ok
+        never += never_found(rows[:last], ok)
     reached = sum(r["reached"] for rows in results for r in rows)
     total = sum(len(rows) for rows in results)
     first = [rows[0]["ratio"] for rows in results]
