@@ -107,12 +107,6 @@ def add_set_argument(parser: argparse.ArgumentParser) -> None:
                         help="a learner setting for every run (reflex.<key> for the reflexes)")
 
 
-def is_good(rows: list[dict], last: int) -> bool:
-    """The issue's rule for one seed: trial ``last`` within 1.15x the oracle, no collision in trials 8-10."""
-    late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
-    return rows[last - 1]["ratio"] <= 1.15 and late == 0
-
-
 def never_found(rows: list[dict], good: bool) -> bool:
     """A seed that misses (not ``good``) with no trial of ``rows`` within 1.15x: a route never found (the
     others that miss found one, then lost it or collided late)."""
@@ -137,7 +131,7 @@ def main() -> None:
         late = sum(r["collisions"] for r in rows if 8 <= r["trial"] <= 10)
         cells = " ".join(f"{r['ratio']:5.2f}" + ("" if r["reached"] else "!") for r in rows)
         print(f"{rows[0]['seed']:>4}  {cells}  {late}")
-        ok = is_good(rows, last)
+        ok = rows[last - 1]["ratio"] <= 1.15 and late == 0  # the issue's rule for one seed
         good += ok
         never += never_found(rows[:last], ok)
     reached = sum(r["reached"] for rows in results for r in rows)
