@@ -20,6 +20,7 @@ from services.learner.reflexes import (
     ranges_from_situation,
     unwrap_goal_turn,
 )
+from services.learner.shortcuts import shortcut_directions
 from services.sensing.core import SensingConfig, code_ir, code_sonar
 
 CFG = LearnerConfig()  # the defaults
@@ -736,6 +737,69 @@ def test_a_loop_hands_control_to_the_reflexes_for_a_few_steps():
         fb = Feedback(-0.2)
     # the situation is always module j's, but at the 5th step the robot is back where it started
     assert sources == [("network", "own")] * 4 + [("reflex", "loop_escape")] * 2 + [("network", "own")]
+
+
+# ------------------------------------------------------------------ [ours]: hindsight shortcuts
+STEP_M = 0.254
+
+
+def _l_path(n: int = 8) -> np.ndarray:
+    """n steps east, then n steps north: the positions at each step and at the end."""
+    east = [(k * STEP_M, 0.0) for k in range(n + 1)]
+    north = [(n * STEP_M, k * STEP_M) for k in range(1, n + 1)]
+    return np.array(east + north)
+
+
+def test_a_shortcut_cuts_the_corner_of_a_path_the_rangers_saw_free():
+    points = _l_path()
+    n = len(points) - 1
+    free = np.full((n, 16), 10.0)
+    dirs = shortcut_directions(points, np.zeros(n), free, STEP_M, 16, 1.0)
+    # from the start, the end saves most: 16 steps for 2.87 m (11.3 steps), at 45 deg
+    assert dirs[0] == pytest.approx(45.0)
+    assert all(d is None for d in dirs[8:])  # the last leg is straight: nothing to save
+    # directions are goal-relative: with the goal due north (90 deg), the same line is at -45 deg
+    assert shortcut_directions(points, np.full(n, 90.0), free, STEP_M, 16, 1.0)[0] == pytest.approx(-45.0)
+    # a horizon too short to reach round the corner saves too little
+    assert shortcut_directions(points, np.zeros(n), free, STEP_M, 9, 1.0)[0] is None
+
+
+def test_a_shortcut_only_follows_a_line_the_rangers_saw_free_for_its_whole_length():
+    points = _l_path()
+    n = len(points) - 1
+    free = np.full((n, 16), 10.0)
+    free[:, 2] = 1.0  # an echo 1 m away along 45 deg: every line between 22.5 and 67.5 deg is blocked beyond it
+    dirs = shortcut_directions(points, np.zeros(n), free, STEP_M, 16, 1.0)
+    assert dirs[0] == pytest.approx(np.degrees(np.arctan2(3, 8)))  # the farthest point below 22.5 deg: (8, 3) steps
+
+
+def _dog_leg_trial(rate: float) -> tuple[Learner, list[np.ndarray]]:
+    """Two modules, one step east and one north to the goal: going straight (45 deg) would save 0.6 steps."""
+    learner = Learner(dataclasses.replace(CFG, shortcut_rate=rate, shortcut_min_saving=0.5), np.random.default_rng(0))
+    xs = [situation(5.0), situation(2.0)]
+    for k, x in enumerate(xs):
+        learner.net.new_module(0, -0.5)
+        learner.net.add_exemplar(x, k)
+    learner.start_trial()
+    learner.observe(Observation(xs[0], 5.0, 0.0, odom=(0.0, 0.0, 0.0)))
+    learner.observe(Observation(xs[1], 5.0, 0.0, odom=(STEP_M, 0.0, 0.0)), Feedback(-0.2))
+    learner.observe(Observation(xs[1], 0.1, 0.0, odom=(STEP_M, STEP_M, 0.0)), Feedback(-0.2, goal_reached=True))
+    return learner, xs
+
+
+def _move_deg(learner: Learner, j: int, x: np.ndarray) -> float:
+    return float(learner.net.pa[j] * 22.5 + learner.net.mu(j, learner.net.activations(x)) * 45.0)
+
+
+def test_at_the_goal_a_module_turns_its_move_part_of_the_way_toward_the_shortcut():
+    learner, xs = _dog_leg_trial(0.4)
+    # module 0's move (0 deg before) turns 0.4 of the way to 45 deg: pa_j the nearest prototypical action,
+    # mu the rest
+    assert _move_deg(learner, 0, xs[0]) == pytest.approx(18.0)
+    assert learner.net.pa[0] == 1
+    assert _move_deg(learner, 1, xs[1]) == 0.0  # one step from the end: nothing to cut
+    off, xs = _dog_leg_trial(0.0)
+    assert _move_deg(off, 0, xs[0]) == 0.0
 
 
 # ------------------------------------------------------------------ invariants and determinism

@@ -33,6 +33,7 @@ from services.learner.reflexes import (
     ranges_from_situation,
     unwrap_goal_turn,
 )
+from services.learner.shortcuts import shortcut_directions
 from services.robot import NOMAD, wrap_deg
 from services.sensing.core import SensingConfig
 
@@ -132,6 +133,8 @@ class _Trial:
     goal_turn: float | None = None  # the goal's unwrapped angle from the travel direction (reflexes.py)
     visits: list[tuple[float, float]] = field(default_factory=list)  # odometry positions of this trial's steps
     escape_left: int = 0  # reflex steps still to come after a loop was detected (config.escape_steps)
+    #: the learning steps of this trial: module, situation, odometry x, y and the goal's bearing (shortcuts)
+    steps: list[tuple[int, np.ndarray, float, float, float]] = field(default_factory=list)
 
 
 class Learner:
@@ -219,6 +222,8 @@ class Learner:
                     trial.carry_z = 0.0
                 if at_goal:
                     self._backward_update(trial.path)  # VI.D
+                    if self.config.shortcut_rate > 0.0:
+                        self._learn_shortcuts(trial.steps, obs.odom)
                     goal_update = True
             self.steps_done += 1
             if at_goal:
@@ -246,6 +251,8 @@ class Learner:
                                                            reason="remembered_bump")
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
+            if self.learning and decision.module is not None and self.config.shortcut_rate > 0.0:
+                trial.steps.append((decision.module, x, obs.odom[0], obs.odom[1], obs.goal_bearing_deg))
         else:
             trial.pending = None
         return Outcome(decision, learning, grew, goal_update)
@@ -477,17 +484,20 @@ class Learner:
         if new_pa == old_pa and p.pa == old_pa:
             return
         net.pa[j] = new_pa
-        members = net.members(j)
-        a = p.a[members]
+        self._shift_mu(j, p.a, wrap_deg((p.pa - new_pa) * cfg.direction_step_deg) / cfg.s_max_deg)
+
+    def _shift_mu(self, j: int, a: np.ndarray, shift_u: float) -> None:
+        """The least change of module j's weights that moves mu by ``shift_u`` at the situation whose
+        activations are ``a``; at the edge of the fields (sum of a_k^2 < 1) only part of it, so that a
+        barely active exemplar never gets a huge weight."""
+        members = self.net.members(j)
+        a = a[members]
         norm = float(a @ a)
         if norm <= 0.0:
             return
-        shift_u = wrap_deg((p.pa - new_pa) * cfg.direction_step_deg) / cfg.s_max_deg
-        step = np.zeros(net.n_exemplars)
-        # the least change of the weights that moves mu by shift_u here; at the edge of the fields
-        # (sum of a_k^2 < 1) only part of it, so that a barely active exemplar never gets a huge weight
+        step = np.zeros(self.net.n_exemplars)
         step[members] = shift_u * a / max(norm, 1.0)
-        net.update_weights(j, step)
+        self.net.update_weights(j, step)
 
     def _backward_update(self, path: list[tuple[int, float]]) -> None:
         """VI.D: at the goal, update every b_j along the path in reverse chronological order.
@@ -510,6 +520,35 @@ class Learner:
             else:
                 self.net.b[j] += eta * delta
             b_next = float(self.net.b[j])
+
+    def _learn_shortcuts(self, steps: list[tuple[int, np.ndarray, float, float, float]],
+                         goal_odom: tuple[float, float, float]) -> None:
+        """[ours] At the goal, after VI.D: each step's module turns its move there ``shortcut_rate`` of the
+        way toward the straight line the rangers saw free to a later point of the path that saves steps
+        (services/learner/shortcuts.py; config.shortcut_rate)."""
+        if not steps:
+            return
+        cfg = self.config
+        points = np.array([(s[2], s[3]) for s in steps] + [goal_odom[:2]])
+        free = np.array([self._free(s[1]) for s in steps])
+        targets = shortcut_directions(points, np.array([s[4] for s in steps]), free, NOMAD.step_m,
+                                      cfg.shortcut_horizon_steps, cfg.shortcut_min_saving)
+        for (j, x, *_), target in zip(steps, targets):
+            if target is not None:
+                self._turn_toward(j, x, target)
+
+    def _turn_toward(self, j: int, x: np.ndarray, target_deg: float) -> None:
+        """[ours] Module j's move at situation x, pa_j + mu, turns ``shortcut_rate`` of the way to
+        ``target_deg``: pa_j becomes the prototypical action nearest the new move, and the weights change
+        least so that mu gives the rest (as VI.B's move of pa_j does)."""
+        cfg = self.config
+        net = self.net
+        a = net.activations(x)
+        current = net.pa[j] * cfg.direction_step_deg + float(np.clip(net.mu(j, a), -1.0, 1.0)) * cfg.s_max_deg
+        desired = current + cfg.shortcut_rate * float(wrap_deg(target_deg - current))
+        net.pa[j] = round(desired / cfg.direction_step_deg) % cfg.n_directions
+        residual_u = float(wrap_deg(desired - net.pa[j] * cfg.direction_step_deg)) / cfg.s_max_deg
+        self._shift_mu(j, a, residual_u - net.mu(j, a))
 
     # ---------------------------------------------------------------- state
     def counts(self) -> dict[str, int]:
