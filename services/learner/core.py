@@ -544,6 +544,8 @@ class Learner:
         cfg = self.config
         net = self.net
         a = net.activations(x)
+        if not np.any(a[net.members(j)] > 0.0):
+            return  # the module no longer answers x (its exemplars were tuned away): nothing to turn there
         current = net.pa[j] * cfg.direction_step_deg + float(np.clip(net.mu(j, a), -1.0, 1.0)) * cfg.s_max_deg
         desired = current + cfg.shortcut_rate * float(wrap_deg(target_deg - current))
         net.pa[j] = round(desired / cfg.direction_step_deg) % cfg.n_directions
