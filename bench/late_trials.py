@@ -5,10 +5,11 @@ Runs TESEO exactly as ``bench/learning_results.py`` does (same cores, seeds and 
 1.15x the oracle, how many of those drove into the dead-end strip east of the doorway (below the
 corridor wall, toward the alcove) and which rule chose the step that entered it (``Decision.reason``:
 a reflex in an ``unexperienced`` situation, the module's ``own`` pa, a ``borrowed`` one, a
-``loop_escape``, ...), which rule chose each colliding step, the reflexes' share of the steps in
-each part of the world over the second half of the trials, and, for the situations below the doorway
-that no module classified in that half, how far the nearest module's exemplar was and how much of that
-the infrared, the sonar and the goal inputs make each alone.
+``loop_escape``, ...), which rule chose each colliding step, which door post each collision of any
+trial was at, the reflexes' share of the steps in each part of the world over the second half of the
+trials, and, for the situations below the doorway that no module classified in that half, how far the
+nearest module's exemplar was and how much of that the infrared, the sonar and the goal inputs make
+each alone.
 
     .venv/bin/python bench/late_trials.py --seeds 0-59 --trials 10 [--late 3] [--set KEY=VALUE ...]
 """
@@ -16,6 +17,7 @@ the infrared, the sonar and the goal inputs make each alone.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections import Counter
 from multiprocessing import Pool
@@ -33,6 +35,7 @@ from services.simulator.world import load_world
 from teseo.local import LocalRobot, run_learning_trial
 
 WORLD = "office_corridor"  # the zones below are drawn on its map (docs/img/office_corridor.png)
+POST_NEAR_M = 0.5  # a collision this near a door post's centre (the body's radius is 0.225 m) is with it
 
 
 def zone(x: float, y: float) -> str:
@@ -93,7 +96,7 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
                 if seen["strip"] is None and where == "strip":
                     seen["strip"] = decision.reason
                 if step.report.collision:
-                    seen["collisions"].append(decision.reason)
+                    seen["collisions"].append((decision.reason, step.truth.pose.x, step.truth.pose.y))
                 if decision.reason == "unexperienced" and last["near"] is not None:
                     seen["new_below_door"].append(last["near"])
                 last["zone"] = where
@@ -146,9 +149,17 @@ def main() -> None:
     others = sorted(round(r["ratio"], 2) for r in bad if not r["strip"])
     print(f"  the others: {len(others)}, ratios {others}")
     print(f"  late trials within 1.15x that entered the strip: {sum(1 for r, miss in zip(late, missed) if r['strip'] and not miss)}")
-    collided = Counter(reason for r in late for reason in r["collisions"])
+    collided = Counter(reason for r in late for reason, _, _ in r["collisions"])
     print(f"collisions in the late trials: {sum(collided.values())}, chosen by: "
           + ", ".join(f"{k} {v}" for k, v in collided.most_common()))
+    posts = load_world(WORLD).posts
+    near = Counter()
+    for r in rows:
+        for _, x, y in r["collisions"]:
+            d = [math.hypot(x - p.center[0], y - p.center[1]) for p in posts]
+            near["west post" if d[0] < min(d[1], POST_NEAR_M) else "east post" if d[1] < POST_NEAR_M else "elsewhere"] += 1
+    print(f"collisions in all trials: {sum(near.values())}; true position within {POST_NEAR_M} m of a door post: "
+          + ", ".join(f"{k} {v}" for k, v in near.most_common()))
     second = Counter()
     for r in rows:
         if r["trial"] > args.trials // 2:

@@ -802,6 +802,14 @@ def test_at_the_goal_a_module_turns_its_move_part_of_the_way_toward_the_shortcut
     assert _move_deg(off, 0, xs[0]) == 0.0
 
 
+def test_a_shortcut_leaves_a_module_whose_fields_no_longer_contain_the_situation():
+    learner, xs = _dog_leg_trial(0.0)
+    far = situation(0.3)  # beside a wall everywhere: in no field of module 0
+    assert learner.net.activations(far)[learner.net.members(0)].max() == 0.0
+    learner._turn_toward(0, far, 90.0)
+    assert learner.net.pa[0] == 0 and _move_deg(learner, 0, xs[0]) == 0.0
+
+
 # ------------------------------------------------------------------ invariants and determinism
 def _random_walk(seed: int, steps: int = 60) -> Learner:
     learner = Learner(HAND, np.random.default_rng(seed))
