@@ -764,6 +764,13 @@ def test_a_shortcut_cuts_the_corner_of_a_path_the_rangers_saw_free():
     assert shortcut_directions(points, np.zeros(n), free, STEP_M, 9, 1.0)[0] is None
 
 
+def test_a_point_within_a_step_is_no_shortcut():
+    # odometry that never moved (a body without encoders, a scripted test): every later point is here,
+    # and a line to it has no direction
+    points = np.zeros((9, 2))
+    assert shortcut_directions(points, np.zeros(8), np.full((8, 16), 10.0), STEP_M, 16, 1.0) == [None] * 8
+
+
 def test_a_shortcut_only_follows_a_line_the_rangers_saw_free_for_its_whole_length():
     points = _l_path()
     n = len(points) - 1

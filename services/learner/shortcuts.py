@@ -26,9 +26,10 @@ def shortcut_directions(points: np.ndarray, bearings_deg: np.ndarray, free_m: np
     ``bearings_deg``: the goal's absolute bearing at each decision (direction 0 of the situation).
     ``free_m``: (n, 16) how far the widened body could travel along each of the 16 goal-relative
     directions at each decision (``reflexes.corridor_free``).
-    Point t + k (2 <= k <= ``horizon_steps``) qualifies if going straight there saves at least
-    ``min_saving_steps`` of the k steps the path took, and the rangers saw the line free: both of the
-    16 directions either side of it are free for its whole length. Ties go to the farther point.
+    Point t + k (2 <= k <= ``horizon_steps``) qualifies if it is at least a step away, going straight
+    there saves at least ``min_saving_steps`` of the k steps the path took, and the rangers saw the line
+    free: both of the 16 directions either side of it are free for its whole length. Ties go to the
+    farther point.
     """
     n_dir = free_m.shape[1]
     sector = 360.0 / n_dir
@@ -39,8 +40,8 @@ def shortcut_directions(points: np.ndarray, bearings_deg: np.ndarray, free_m: np
             dx, dy = points[t + k] - points[t]
             dist = math.hypot(dx, dy)
             saving = k - dist / step_m
-            if saving < min_saving_steps:
-                continue
+            if saving < min_saving_steps or dist < step_m:
+                continue  # saves too little, or a loop closed within a step: no line to follow
             rel = float(wrap_deg(math.degrees(math.atan2(dy, dx)) - bearings_deg[t]))
             lo = math.floor(rel / sector)
             if min(free_m[t, lo % n_dir], free_m[t, (lo + 1) % n_dir]) < dist:
