@@ -21,6 +21,7 @@ from services.learner.reflexes import (
     unwrap_goal_turn,
 )
 from services.learner.shortcuts import shortcut_directions
+from services.robot import NOMAD
 from services.sensing.core import SensingConfig, code_ir, code_sonar
 
 CFG = LearnerConfig()  # the defaults
@@ -740,7 +741,7 @@ def test_a_loop_hands_control_to_the_reflexes_for_a_few_steps():
 
 
 # ------------------------------------------------------------------ [ours]: hindsight shortcuts
-STEP_M = 0.254
+STEP_M = NOMAD.step_m  # 10 inches
 
 
 def _l_path(n: int = 8) -> np.ndarray:
