@@ -152,12 +152,14 @@ def main() -> None:
     collided = Counter(reason for r in late for reason, _, _ in r["collisions"])
     print(f"collisions in the late trials: {sum(collided.values())}, chosen by: "
           + ", ".join(f"{k} {v}" for k, v in collided.most_common()))
-    posts = load_world(WORLD).posts
+    west, east = sorted(load_world(WORLD).posts, key=lambda p: p.center[0])  # the doorway's two posts
     near = Counter()
     for r in rows:
         for _, x, y in r["collisions"]:
-            d = [math.hypot(x - p.center[0], y - p.center[1]) for p in posts]
-            near["west post" if d[0] < min(d[1], POST_NEAR_M) else "east post" if d[1] < POST_NEAR_M else "elsewhere"] += 1
+            d = {name: math.hypot(x - p.center[0], y - p.center[1]) for name, p in (("west post", west),
+                                                                                  ("east post", east))}
+            nearest = min(d, key=d.get)
+            near[nearest if d[nearest] < POST_NEAR_M else "elsewhere"] += 1
     print(f"collisions in all trials: {sum(near.values())}; true position within {POST_NEAR_M} m of a door post: "
           + ", ".join(f"{k} {v}" for k, v in near.most_common()))
     second = Counter()

@@ -796,7 +796,8 @@ def _dog_leg_trial(rate: float) -> tuple[Learner, list[np.ndarray]]:
 
 
 def _move_deg(learner: Learner, j: int, x: np.ndarray) -> float:
-    return float(learner.net.pa[j] * 22.5 + learner.net.mu(j, learner.net.activations(x)) * 45.0)
+    cfg = learner.config
+    return float(learner.net.pa[j] * cfg.direction_step_deg + learner.net.mu(j, learner.net.activations(x)) * cfg.s_max_deg)
 
 
 def test_at_the_goal_a_module_turns_its_move_part_of_the_way_toward_the_shortcut():
