@@ -32,9 +32,10 @@ Z = Annotated[float, Field(ge=-3.0, le=0.0, allow_inf_nan=False)]
 Counters = dict[Annotated[str, Field(max_length=64)], Count]
 #: why the learner's chosen source chose (LearnerEvent.reason): "unexperienced" (no module classifies, V.A),
 #: "grown_from_neighbour" (V.A with a neighbouring module's pa), "loop_escape", "remembered_bump" (the network's
-#: move went along one), "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering)
-DecisionReason = Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "own",
-                         "borrowed", "stay"]
+#: move went along one), "near_echo" (the network's move ran into an echo seen now or in the last steps),
+#: "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering)
+DecisionReason = Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "near_echo",
+                         "own", "borrowed", "stay"]
 
 
 class Scan(StrictModel):

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
+from services.learner.echoes import echo_points, in_goal_frame, segment_clear
 from services.learner.network import Network
 from services.learner.reflexes import (
     angular_distance,
@@ -32,7 +33,8 @@ HAND = dataclasses.replace(CFG, metric_cap=1.0, goal_weight=1.0, metric_scale=1.
                            k_z=-1.0, backward_eta=None, d_max=1.5, delta_tolerance=0.0, as_step_max=0.5,
                            neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False, borrow_margin=0.0,
                            grow_from_neighbours=False, neighbours_beyond_fields=False,
-                           reflex=dataclasses.replace(CFG.reflex, remember_bumps=False))
+                           reflex=dataclasses.replace(CFG.reflex, remember_bumps=False, echo_memory_steps=0,
+                                                      network_guard_m=0.0))
 
 
 def situation(ranges_m: float | np.ndarray = 5.0, goal_units: np.ndarray | None = None) -> np.ndarray:
@@ -817,6 +819,70 @@ def test_a_shortcut_leaves_a_module_whose_fields_no_longer_contain_the_situation
     assert learner.net.activations(far)[learner.net.members(0)].max() == 0.0
     learner._turn_toward(0, far, 90.0)
     assert learner.net.pa[0] == 0 and _move_deg(learner, 0, xs[0]) == 0.0
+
+
+def test_a_shortcut_keeps_the_widened_body_off_what_the_rangers_saw_at_the_steps_it_replaces():
+    points = _l_path()
+    n = len(points) - 1
+    free = np.full((n, 16), 10.0)
+    half = NOMAD.radius_m + CFG.reflex.margin_m
+    jamb = np.array([[5 * STEP_M, 2 * STEP_M]])  # seen from step 5 only, 0.54 m from the start's 45 deg line
+    echoes = [np.zeros((0, 2))] * n
+    echoes[5] = jamb
+    assert shortcut_directions(points, np.zeros(n), free, STEP_M, 16, 1.0, echoes, half)[0] == pytest.approx(45.0)
+    echoes[5] = np.array([[4 * STEP_M, 3 * STEP_M]])  # 0.18 m from it: the body would touch it
+    assert not segment_clear(points[0], points[-1], echoes[5], half)
+    dirs = shortcut_directions(points, np.zeros(n), free, STEP_M, 16, 1.0, echoes, half)
+    assert dirs[0] is not None and dirs[0] < 45.0  # a nearer point of the path, on a line that clears it
+    assert shortcut_directions(points, np.zeros(n), free, STEP_M, 16, 1.0)[0] == pytest.approx(45.0)  # unseen
+
+
+# ------------------------------------------------------------------ [ours]: the echo memory and the guard
+def test_an_echo_seen_from_one_pose_is_where_it_was_when_seen_from_another():
+    ranges = np.full(16, 9.0)
+    ranges[4] = 0.5  # 90 deg from a goal bearing of 30 deg: absolute 120 deg, 0.725 m from the centre
+    points = echo_points(ranges, (1.0, 2.0), 30.0, range_cap_m=1.5)
+    r = 0.5 + NOMAD.radius_m
+    assert points == pytest.approx(np.array([[1.0 + r * np.cos(np.radians(120)), 2.0 + r * np.sin(np.radians(120))]]))
+    # one step along the goal's bearing later, the echo lies 90 deg left of the goal, a step behind
+    here = (1.0 + STEP_M * np.cos(np.radians(30)), 2.0 + STEP_M * np.sin(np.radians(30)))
+    assert in_goal_frame(points, here, 30.0) == pytest.approx(np.array([[-STEP_M, r]]))
+
+
+def test_a_remembered_echo_blocks_the_directions_it_lies_on_which_this_steps_rays_see_free():
+    ranges = np.full(16, 5.0)
+    free = corridor_free(ranges, CFG.reflex.margin_m)
+    jamb = np.array([[0.5, 0.2]])  # between the rays at 0 and 22.5 deg
+    seen = corridor_free(ranges, CFG.reflex.margin_m, remembered=jamb)
+    assert seen[0] < 0.5 < free[0] and seen[1] < 0.5 < free[1]
+    assert seen[8] == free[8]  # behind the robot nothing changed
+
+
+def test_the_reflexes_steer_off_a_jamb_a_step_ago_saw_that_this_step_misses():
+    learner = Learner(CFG, np.random.default_rng(0))
+    learner.start_trial()
+    seen = np.full(16, 5.0)
+    seen[0] = 0.5  # a step ago: a jamb 0.5 m ahead (goal due east)
+    learner.observe(Observation(situation(seen), 5.0, 0.0, odom=(0.0, 0.0, 0.0)), act=False)
+    out = learner.observe(Observation(situation(5.0), 5.0, 0.0, odom=(0.0, 0.0, 0.0)))
+    assert out.decision.source == "reflex" and round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
+    fresh = Learner(CFG, np.random.default_rng(0))  # the same step with nothing remembered: straight on
+    fresh.start_trial()
+    assert fresh.observe(Observation(situation(5.0), 5.0, 0.0)).decision.direction_deg == 0.0
+
+
+def test_a_network_move_into_a_remembered_echo_is_handed_to_the_reflexes():
+    reflex = dataclasses.replace(HAND.reflex, echo_memory_steps=4, network_guard_m=0.25)
+    learner, net, x, _x_next, j, _i = two_modules(dataclasses.replace(HAND, reflex=reflex))
+    learner.start_trial()
+    ahead = np.full(16, 5.0)
+    ahead[0] = 0.1  # a step ago, an echo right ahead (the situation then is in no field)
+    learner.observe(Observation(situation(ahead), 5.0, 0.0), act=False)
+    out = learner.observe(Observation(x, 5.0, 0.0))  # j classifies x and would go straight (pa 0)
+    assert out.decision.source == "reflex" and out.decision.reason == "near_echo" and out.grew
+    assert round(out.decision.direction_deg / 22.5) % 16 not in (15, 0, 1)
+    learner.start_trial()  # a new trial remembers nothing: j's move stands
+    assert learner.observe(Observation(x, 5.0, 0.0)).decision.reason == "own"
 
 
 # ------------------------------------------------------------------ invariants and determinism

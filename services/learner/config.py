@@ -67,6 +67,17 @@ class ReflexConfig:
     #: (+-22.5 deg) is unsafe for the reflexes, and a network action along it is handed to them (as it is
     #: near a bump of this trial). The bumpers felt a door post the rangers cannot see; the network remembers.
     remember_bumps: bool = True
+    #: [ours] echo memory (services/learner/echoes.py): the echoes nearer than ``echo_range_m`` that the
+    #: rangers saw in the last ``echo_memory_steps`` steps, where dead reckoning put them, count for every
+    #: safety test here besides this step's: at a doorway they show jamb ends this step's rays miss.
+    #: At the goal a shortcut must keep the widened body off the echoes of every step it replaces
+    #: (services/learner/shortcuts.py). 0 turns the memory off, for the shortcuts too.
+    echo_memory_steps: int = 2
+    echo_range_m: float = 1.5
+    #: [ours] the network's guard: a network move along which the widened body, seeing this step's and
+    #: the remembered echoes, cannot travel this far (m; about one step) is handed to the reflexes
+    #: (reason "near_echo"). 0 turns the guard off.
+    network_guard_m: float = 0.25
 
 
 @dataclass(frozen=True)

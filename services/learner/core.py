@@ -24,6 +24,7 @@ import numpy as np
 from schemas import Reinforcement, Situation
 from schemas.messages import DecisionReason
 from services.learner.config import LearnerConfig
+from services.learner.echoes import echo_points, in_goal_frame
 from services.learner.network import Classification, Network
 from services.learner.reflexes import (
     angular_distance,
@@ -135,6 +136,9 @@ class _Trial:
     escape_left: int = 0  # reflex steps still to come after a loop was detected (config.escape_steps)
     #: the learning steps of this trial: module, situation, odometry x, y and the goal's bearing (shortcuts)
     steps: list[tuple[int, np.ndarray, float, float, float]] = field(default_factory=list)
+    #: the echoes of the last reflex.echo_memory_steps steps, odometry frame (services/learner/echoes.py)
+    echoes: list[np.ndarray] = field(default_factory=list)
+    remembered: np.ndarray | None = None  # those of the steps before this one, in this step's goal frame
 
 
 class Learner:
@@ -180,6 +184,8 @@ class Learner:
             trial.goal_turn = float(wrap_deg(-obs.travel_deg))
         if act and self.learning and self.config.escape_steps > 0:
             self._watch_loops(obs)
+        if self.config.reflex.echo_memory_steps > 0:
+            self._remember_echoes(x, obs)
         pending = trial.pending
         learning = Learning()
         decision: Decision | None = None
@@ -249,6 +255,11 @@ class Learner:
                         # take this step, and the network grows here (in greedy mode it does not)
                         decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe,
                                                            reason="remembered_bump")
+                if decision.source == "network" and not self._guard_passes(x, decision.direction_deg):
+                    # [ours] the move runs into an echo seen now or in the last steps (a jamb's end by a
+                    # door post): the reflexes, which see the same echoes, take this step
+                    decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations),
+                                                       reason="near_echo")
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
             if self.learning and decision.module is not None and self.config.shortcut_rate > 0.0:
@@ -271,6 +282,29 @@ class Learner:
                 trial.visits = []  # a fresh start: the escape itself must not count as a loop
         trial.visits.append(here)
 
+    def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
+        """[ours] The echo memory (ReflexConfig.echo_memory_steps): the earlier steps' echoes seen from
+        here, then this step's kept for the next ones."""
+        cfg = self.config.reflex
+        trial = self._trial
+        here = (obs.odom[0], obs.odom[1])
+        trial.remembered = (in_goal_frame(np.concatenate(trial.echoes), here, obs.goal_bearing_deg)
+                            if trial.echoes else None)
+        ranges = ranges_from_situation(x, self.sensing)
+        trial.echoes = [*trial.echoes, echo_points(ranges, here, obs.goal_bearing_deg, cfg.echo_range_m)]
+        trial.echoes = trial.echoes[-cfg.echo_memory_steps:]
+
+    def _guard_passes(self, x: np.ndarray, direction_deg: float) -> bool:
+        """[ours] The network's guard (ReflexConfig.network_guard_m): the widened body can travel that far
+        along the 16 directions nearest ``direction_deg``, seeing this step's and the remembered echoes."""
+        cfg = self.config
+        if cfg.reflex.network_guard_m <= 0.0:
+            return True
+        free = corridor_free(ranges_from_situation(x, self.sensing), cfg.reflex.margin_m,
+                             remembered=self._trial.remembered)
+        return bool(free[round(direction_deg / cfg.direction_step_deg) % cfg.n_directions]
+                    >= cfg.reflex.network_guard_m)
+
     # ---------------------------------------------------------------- reflexes and growth (III, V.A, VI.A)
     def _unsafe(self, x: np.ndarray, obs: Observation, remembered: bool) -> np.ndarray:
         """Directions the bumpers ruled out: this trial's bump memory near here and, with ``remembered``,
@@ -291,7 +325,7 @@ class Learner:
         if unsafe is None:
             unsafe = self._unsafe(x, obs, remembered=False)
         return choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
-                             self._trial.goal_turn, unsafe, obs.goal_distance_m)
+                             self._trial.goal_turn, unsafe, obs.goal_distance_m, self._trial.remembered)
 
     def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification, unsafe: np.ndarray | None = None,
                      *, reason: DecisionReason) -> tuple[Decision, bool]:
@@ -531,8 +565,13 @@ class Learner:
         cfg = self.config
         points = np.array([(s[2], s[3]) for s in steps] + [goal_odom[:2]])
         free = np.array([self._free(s[1]) for s in steps])
+        echoes = None  # [ours] the echo memory of the whole path (ReflexConfig.echo_memory_steps): see shortcuts.py
+        if cfg.reflex.echo_memory_steps > 0:
+            echoes = [echo_points(ranges_from_situation(x, self.sensing), (ox, oy), bearing, cfg.reflex.echo_range_m)
+                      for _, x, ox, oy, bearing in steps]
         targets = shortcut_directions(points, np.array([s[4] for s in steps]), free, NOMAD.step_m,
-                                      cfg.shortcut_horizon_steps, cfg.shortcut_min_saving)
+                                      cfg.shortcut_horizon_steps, cfg.shortcut_min_saving, echoes,
+                                      NOMAD.radius_m + cfg.reflex.margin_m)
         for (j, x, *_), target in zip(steps, targets):
             if target is not None:
                 self._turn_toward(j, x, target)

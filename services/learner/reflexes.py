@@ -44,6 +44,8 @@ STEP_DEG = 360.0 / N
 _IDX = np.arange(N)
 #: [i, k]: angle (deg, 0..180) between direction i and ranger direction k
 _PHI = np.abs(((_IDX[None, :] - _IDX[:, None]) * STEP_DEG + 180.0) % 360.0 - 180.0)
+#: [i]: the unit vector of direction i in the goal-relative frame
+_UNIT = np.stack([np.cos(np.radians(_IDX * STEP_DEG)), np.sin(np.radians(_IDX * STEP_DEG))], axis=1)
 
 
 def ranges_from_situation(x: np.ndarray, sensing: SensingConfig = _SENSING) -> np.ndarray:
@@ -66,17 +68,23 @@ def angular_distance(i: np.ndarray | int, ref_deg: float) -> np.ndarray:
     return np.abs((np.asarray(i) * STEP_DEG - ref_deg + 180.0) % 360.0 - 180.0)
 
 
-def corridor_free(ranges: np.ndarray, margin_m: float, radius_m: float = NOMAD.radius_m) -> np.ndarray:
+def corridor_free(ranges: np.ndarray, margin_m: float, radius_m: float = NOMAD.radius_m,
+                  remembered: np.ndarray | None = None) -> np.ndarray:
     """How far (m) the centre can travel along each direction before the body, widened by
     ``margin_m`` on each side, reaches an echo.
 
     Ranges are measured from the body's surface, so ranger k's echo is at ``ranges[k] + radius``
-    from the centre, along direction k.
+    from the centre, along direction k. ``remembered``: more echoes, (m, 2) positions in the
+    goal-relative frame (services/learner/echoes.py).
     """
     r = np.asarray(ranges, dtype=float) + radius_m
     phi = np.radians(_PHI)
-    along = r[None, :] * np.cos(phi)
+    along = r[None, :] * np.cos(phi)  # [i, k]: echo k along direction i
     lateral = r[None, :] * np.sin(phi)
+    if remembered is not None and len(remembered):
+        along = np.concatenate([along, _UNIT @ remembered.T], axis=1)
+        lateral = np.concatenate([lateral, np.abs(np.outer(_UNIT[:, 1], remembered[:, 0])
+                                                  - np.outer(_UNIT[:, 0], remembered[:, 1]))], axis=1)
     half = radius_m + margin_m
     hit = (along > 0.0) & (lateral < half)
     reach = along - np.sqrt(np.maximum(half * half - lateral * lateral, 0.0))
@@ -97,7 +105,8 @@ def goal_angles(travel_deg: float, goal_turn_deg: float | None = None) -> np.nda
 
 def choose_reflex(ranges: np.ndarray, travel_deg: float, config: ReflexConfig,
                   blocked: int | None = None, goal_turn_deg: float | None = None,
-                  unsafe: np.ndarray | None = None, goal_distance_m: float | None = None) -> int:
+                  unsafe: np.ndarray | None = None, goal_distance_m: float | None = None,
+                  remembered: np.ndarray | None = None) -> int:
     """The reflex's direction index for free ranges ``ranges`` and the current direction of travel.
 
     ``travel_deg`` is the current direction of travel relative to the goal vector;
@@ -105,14 +114,16 @@ def choose_reflex(ranges: np.ndarray, travel_deg: float, config: ReflexConfig,
     ``goal_turn_deg`` the goal's unwrapped angle from the travel direction (module docstring);
     ``unsafe`` a boolean mask of directions known unsafe otherwise (:func:`bump_blocked`);
     ``goal_distance_m`` the goal's (dead-reckoned) distance: when the bare body can travel all the
-    way to it, the reflex heads straight for it (iii) whatever the direction of travel.
+    way to it, the reflex heads straight for it (iii) whatever the direction of travel;
+    ``remembered`` the echoes of the last steps (goal-relative positions, services/learner/echoes.py),
+    which every test of (ii) sees besides ``ranges``.
     """
-    free = corridor_free(ranges, config.margin_m)
+    free = corridor_free(ranges, config.margin_m, remembered=remembered)
     collided = np.zeros(N, dtype=bool)
     if blocked is not None:
         collided[[(blocked - 1) % N, blocked, (blocked + 1) % N]] = True
     allowed = ~collided if unsafe is None else ~collided & ~np.asarray(unsafe, dtype=bool)
-    if goal_distance_m is not None and allowed[0] and corridor_free(ranges, 0.0)[0] >= goal_distance_m:
+    if goal_distance_m is not None and allowed[0] and corridor_free(ranges, 0.0, remembered=remembered)[0] >= goal_distance_m:
         return 0  # the goal in sight (the bare body fits): inertia would only make the robot pass it by
     safe = allowed & (free >= config.lookahead_m)
     turn = angular_distance(_IDX, travel_deg)
@@ -123,7 +134,8 @@ def choose_reflex(ranges: np.ndarray, travel_deg: float, config: ReflexConfig,
     near = safe & within
     if not (near & nearer).any() and config.squeeze_margin_m < config.margin_m:
         # a gap the widened body does not fit but a less widened one does (beside an obstacle): squeeze
-        tight = allowed & (corridor_free(ranges, config.squeeze_margin_m) >= config.lookahead_m)
+        tight = allowed & (corridor_free(ranges, config.squeeze_margin_m, remembered=remembered)
+                           >= config.lookahead_m)
         near = near | (tight & within & nearer)
     if not (near & nearer).any():  # inertia alone leads away from the goal: a doorway beside?
         near = near | (safe & (turn <= config.wide_turn_deg + 1e-9) & (free >= config.wide_open_m))

@@ -14,11 +14,13 @@ import math
 
 import numpy as np
 
+from services.learner.echoes import segment_clear
 from services.robot import wrap_deg
 
 
 def shortcut_directions(points: np.ndarray, bearings_deg: np.ndarray, free_m: np.ndarray, step_m: float,
-                        horizon_steps: int, min_saving_steps: float) -> list[float | None]:
+                        horizon_steps: int, min_saving_steps: float, echoes: list[np.ndarray] | None = None,
+                        half_width_m: float = 0.0) -> list[float | None]:
     """For each step t of a path, the goal-relative direction (deg) of the straight line to the later point
     that saves the most steps, or None.
 
@@ -26,10 +28,14 @@ def shortcut_directions(points: np.ndarray, bearings_deg: np.ndarray, free_m: np
     ``bearings_deg``: the goal's absolute bearing at each decision (direction 0 of the situation).
     ``free_m``: (n, 16) how far the widened body could travel along each of the 16 goal-relative
     directions at each decision (``reflexes.corridor_free``).
+    ``echoes``: per decision, the (m, 2) positions of the echoes the rangers saw there, in the frame of
+    ``points`` (``echoes.echo_points``); ``half_width_m``: the widened body's half-width.
     Point t + k (2 <= k <= ``horizon_steps``) qualifies if it is at least a step away, going straight
     there saves at least ``min_saving_steps`` of the k steps the path took, and the rangers saw the line
-    free: both of the 16 directions either side of it are free for its whole length. Ties go to the
-    farther point.
+    free: at step t, both of the 16 directions either side of it are free for its whole length, and
+    the body keeps ``half_width_m`` from every echo seen at the steps t + 1 .. t + k it replaces (where
+    the robot was nearer what the line passes: the jambs of a doorway, say). Ties go to the farther
+    point.
     """
     n_dir = free_m.shape[1]
     sector = 360.0 / n_dir
@@ -45,6 +51,9 @@ def shortcut_directions(points: np.ndarray, bearings_deg: np.ndarray, free_m: np
             rel = float(wrap_deg(math.degrees(math.atan2(dy, dx)) - bearings_deg[t]))
             lo = math.floor(rel / sector)
             if min(free_m[t, lo % n_dir], free_m[t, (lo + 1) % n_dir]) < dist:
+                continue
+            if echoes is not None and not all(segment_clear(points[t], points[t + k], e, half_width_m)
+                                              for e in echoes[t + 1:t + k + 1]):
                 continue
             if best is None or saving >= best[0]:
                 best = (saving, rel)
