@@ -847,6 +847,11 @@ def test_an_echo_seen_from_one_pose_is_where_it_was_when_seen_from_another():
     # one step along the goal's bearing later, the echo lies 90 deg left of the goal, a step behind
     here = (1.0 + STEP_M * np.cos(np.radians(30)), 2.0 + STEP_M * np.sin(np.radians(30)))
     assert in_goal_frame(points, here, 30.0) == pytest.approx(np.array([[-STEP_M, r]]))
+    # by default only the infrared's echoes are kept: a sonar echo lies on its beam's axis, wherever in
+    # the beam the reflector was, and seen again from elsewhere it lands where nothing is
+    assert len(echo_points(ranges, (1.0, 2.0), 30.0, CFG.reflex.echo_range_m)) == 1
+    ranges[4] = 1.0
+    assert len(echo_points(ranges, (1.0, 2.0), 30.0, CFG.reflex.echo_range_m)) == 0
 
 
 def test_a_remembered_echo_blocks_the_directions_it_lies_on_which_this_steps_rays_see_free():
@@ -873,7 +878,7 @@ def test_the_reflexes_steer_off_a_jamb_a_step_ago_saw_that_this_step_misses():
 
 def test_a_network_move_into_a_remembered_echo_is_handed_to_the_reflexes():
     reflex = dataclasses.replace(HAND.reflex, echo_memory_steps=4, network_guard_m=0.25)
-    learner, net, x, _x_next, j, _i = two_modules(dataclasses.replace(HAND, reflex=reflex))
+    learner, _net, x, _x_next, _j, _i = two_modules(dataclasses.replace(HAND, reflex=reflex))
     learner.start_trial()
     ahead = np.full(16, 5.0)
     ahead[0] = 0.1  # a step ago, an echo right ahead (the situation then is in no field)

@@ -73,7 +73,11 @@ class ReflexConfig:
     #: At the goal a shortcut must keep the widened body off the echoes of every step it replaces
     #: (services/learner/shortcuts.py). 0 turns the memory off, for the shortcuts too.
     echo_memory_steps: int = 2
-    echo_range_m: float = 1.5
+    #: the infrared's echoes only (it sees 0.6 m; the situation trusts it below 0.58 m). A sonar places its
+    #: echo on the beam's axis wherever in the beam the reflector is, so a sonar echo remembered from
+    #: another place lands where nothing is: with them (1.5 m) the 0.95 m beside office_corridor_obstacle's
+    #: box looked closed, and the learner got round the box in 8 of 30 trials (docs/learner.md).
+    echo_range_m: float = 0.55
     #: [ours] the network's guard: a network move along which the widened body, seeing this step's and
     #: the remembered echoes, cannot travel this far (m; about one step) is handed to the reflexes
     #: (reason "near_echo"). 0 turns the guard off.
