@@ -14,10 +14,8 @@ import math
 
 import numpy as np
 
+from services.learner.reflexes import STEP_DEG
 from services.robot import NOMAD
-
-N = 16
-STEP_DEG = 360.0 / N
 
 
 def echo_points(ranges: np.ndarray, odom_xy: tuple[float, float], goal_bearing_deg: float,
