@@ -4,9 +4,8 @@ For each chosen trial, the modules that chose its first steps in order, each sho
 its learned b_j (after the trial's backward update, VI.D) and the map-free estimate b0_j it was created
 with (V.A), followed by the first letter of the rule that chose the step (``Decision.reason``: o own,
 b borrowed, s stay, u unexperienced, g grown_from_neighbour, r remembered_bump, n near_echo, l
-loop_escape); ``R``
-is a step no module chose. Along a good route the gaps stay near 0; a route that detours (into the
-alcove, say) leaves every module before the detour well below its estimate.
+loop_escape); ``R`` is a step no module chose. Along a good route the gaps stay near 0; a route that
+detours (into the alcove, say) leaves every module before the detour well below its estimate.
 
     .venv/bin/python bench/route_values.py --seeds 2,3,4,9 --trials 10 [--show 2,6,10] [--steps 20]
 """
