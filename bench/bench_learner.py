@@ -10,6 +10,7 @@ near the stored ones, so that a module classifies them (the network path, not th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -18,8 +19,14 @@ from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
 
 
+#: the defaults, but for the network's guard: random situations put echoes all round, and the guard would
+#: hand most steps to the reflexes (and grow the network), which is not the path timed here. The guard's
+#: own test is one corridor_free call, about 40 us (docs/benchmarks.md).
+CONFIG = LearnerConfig(reflex=dataclasses.replace(LearnerConfig().reflex, network_guard_m=0.0))
+
+
 def build(n: int, rng: np.random.Generator) -> tuple[Learner, np.ndarray]:
-    learner = Learner(LearnerConfig(), np.random.default_rng(0))
+    learner = Learner(CONFIG, np.random.default_rng(0))
     net = learner.net
     centres = rng.uniform(0, 1, (n, 40))
     for k, v in enumerate(centres):
