@@ -162,6 +162,12 @@ def main() -> None:
             near[nearest if d[nearest] < POST_NEAR_M else "elsewhere"] += 1
     print(f"collisions in all trials: {sum(near.values())}; true position within {POST_NEAR_M} m of a door post: "
           + ", ".join(f"{k} {v}" for k, v in near.most_common()))
+    at_east = np.array([(x, y) for r in rows for _, x, y in r["collisions"]
+                        if math.hypot(x - east.center[0], y - east.center[1]) < POST_NEAR_M])
+    if len(at_east):
+        q = np.percentile(at_east, [0, 50, 100], axis=0)
+        print(f"  at the east post (x {east.center[0]:.3f}), the centre after the colliding step: x {q[0, 0]:.2f}-"
+              f"{q[2, 0]:.2f} (median {q[1, 0]:.2f}), y {q[0, 1]:.2f}-{q[2, 1]:.2f} (median {q[1, 1]:.2f})")
     second = Counter()
     for r in rows:
         if r["trial"] > args.trials // 2:
