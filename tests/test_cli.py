@@ -238,7 +238,10 @@ def test_signal_to_teseo_run_stops_every_service_process(sig, subprocess_env):
     """`teseo run` blocked waiting for a service that never comes up; a signal stops it and all its children."""
     env = dict(subprocess_env)
     env["PYTHONPATH"] = f"{ROOT / 'tests'}:{env['PYTHONPATH']}"
-    blocker = "import sys; sys.modules['teseo.experiment'] = None\nfrom teseo.cli import main\nsys.exit(main())"
+    # Ctrl-C's handler, even when this test runs in a background job (which starts with SIGINT ignored, and
+    # Python then leaves it ignored)
+    blocker = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+               "sys.modules['teseo.experiment'] = None\nfrom teseo.cli import main\nsys.exit(main())")
     proc = subprocess.Popen([sys.executable, "-c", blocker, "run", "--alive-timeout", "120", "--services",
                              "echo=test_processes:build_echo,mute=test_processes:build_mute"],
                             env=env, cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
