@@ -18,10 +18,9 @@ import numpy as np
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
 
-
 #: the defaults, but for the network's guard: random situations put echoes all round, and the guard would
 #: hand most steps to the reflexes (and grow the network), which is not the path timed here. The guard's
-#: own test is one corridor_free call, about 40 us (docs/benchmarks.md).
+#: own test is one more corridor_free call a step.
 CONFIG = LearnerConfig(reflex=dataclasses.replace(LearnerConfig().reflex, network_guard_m=0.0))
 
 
