@@ -10,7 +10,6 @@ near the stored ones, so that a module classifies them (the network path, not th
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
@@ -21,7 +20,7 @@ from services.learner.core import Feedback, Learner, Observation
 #: the defaults, but for the network's guard: random situations put echoes all round, and the guard would
 #: hand most steps to the reflexes (and grow the network), which is not the path timed here. The guard's
 #: own test is one more corridor_free call a step.
-CONFIG = LearnerConfig(reflex=dataclasses.replace(LearnerConfig().reflex, network_guard_m=0.0))
+CONFIG = LearnerConfig().with_overrides({"reflex.network_guard_m": 0.0})
 
 
 def build(n: int, rng: np.random.Generator) -> tuple[Learner, np.ndarray]:

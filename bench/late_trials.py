@@ -154,17 +154,18 @@ def main() -> None:
           + ", ".join(f"{k} {v}" for k, v in collided.most_common()))
     west, east = sorted(load_world(WORLD).posts, key=lambda p: p.center[0])  # the doorway's two posts
     near = Counter()
+    at_east = []  # the true positions of the collisions at the east post
     for r in rows:
         for _, x, y in r["collisions"]:
             d = {name: math.hypot(x - p.center[0], y - p.center[1]) for name, p in (("west post", west),
                                                                                   ("east post", east))}
             nearest = min(d, key=d.get)
             near[nearest if d[nearest] < POST_NEAR_M else "elsewhere"] += 1
+            if nearest == "east post" and d[nearest] < POST_NEAR_M:
+                at_east.append((x, y))
     print(f"collisions in all trials: {sum(near.values())}; true position within {POST_NEAR_M} m of a door post: "
           + ", ".join(f"{k} {v}" for k, v in near.most_common()))
-    at_east = np.array([(x, y) for r in rows for _, x, y in r["collisions"]
-                        if math.hypot(x - east.center[0], y - east.center[1]) < POST_NEAR_M])
-    if len(at_east):
+    if at_east:
         q = np.percentile(at_east, [0, 50, 100], axis=0)
         print(f"  at the east post (x {east.center[0]:.3f}), the centre after the colliding step: x {q[0, 0]:.2f}-"
               f"{q[2, 0]:.2f} (median {q[1, 0]:.2f}), y {q[0, 1]:.2f}-{q[2, 1]:.2f} (median {q[1, 1]:.2f})")

@@ -300,8 +300,7 @@ class Learner:
         cfg = self.config
         if cfg.reflex.network_guard_m <= 0.0:
             return True
-        free = corridor_free(ranges_from_situation(x, self.sensing), cfg.reflex.margin_m,
-                             remembered=self._trial.remembered)
+        free = self._free(x, self._trial.remembered)
         return bool(free[round(direction_deg / cfg.direction_step_deg) % cfg.n_directions]
                     >= cfg.reflex.network_guard_m)
 
@@ -378,9 +377,11 @@ class Learner:
         m = int(cls.neighbours[np.argmax(self.net.b[cls.neighbours])])
         return m if self.net.b[m] > b + self.config.borrow_margin else None
 
-    def _free(self, x: np.ndarray) -> np.ndarray:
-        """How far (m) the body widened by the reflexes' margin can travel along each of the 16 directions."""
-        return corridor_free(ranges_from_situation(x, self.sensing), self.config.reflex.margin_m)
+    def _free(self, x: np.ndarray, remembered: np.ndarray | None = None) -> np.ndarray:
+        """How far (m) the body widened by the reflexes' margin can travel along each of the 16 directions,
+        seeing the echoes of ``x`` and ``remembered`` ones (goal-relative positions, echoes.py)."""
+        return corridor_free(ranges_from_situation(x, self.sensing), self.config.reflex.margin_m,
+                             remembered=remembered)
 
     def _safe(self, x: np.ndarray, direction: int) -> bool:
         """The reflexes' test (ii): the widened body can travel lookahead_m along ``direction``."""
