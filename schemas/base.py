@@ -36,7 +36,7 @@ class StrictModel(BaseModel):
 
 
 class Header(StrictModel):
-    """Carried by every message (DESIGN.md section 2).
+    """Carried by every message (docs/architecture.md, "The message header").
 
     ``trial`` and ``step`` let every service drop stale, duplicated or
     out-of-sequence messages; ``stamp_ns`` is the sender's monotonic clock,

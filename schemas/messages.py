@@ -192,7 +192,8 @@ class SafetyState(StrictModel):
 
 
 class LearnerEvent(StrictModel):
-    """Why the learner did what it did at one step (``learner/event``; DESIGN.md section 7).
+    """Why the learner did what it did at one step (``learner/event``; docs/architecture.md,
+    "Every step explains itself").
 
     Published after learning from step ``header.step - 1`` and choosing action
     ``header.step``. Fields that do not apply are None.

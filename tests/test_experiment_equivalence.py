@@ -1,4 +1,6 @@
-"""In-process and multi-process runs of the same seed give the same results (DESIGN.md section 3).
+"""In-process and multi-process runs of the same seed give the same results.
+
+docs/architecture.md, "In-process and multi-process: the same results", says what this rests on.
 
 Lockstep stepping and in-order handling in every service make a run a function of the seed:
 the trials, every step's explanation, the trajectories and the learner's checkpoint must be

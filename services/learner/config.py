@@ -5,9 +5,9 @@ leaves open are marked [ours] with the reason for the value; their effect is
 measured by ``bench/sweep_learner.py`` and reported in ``docs/learner.md``.
 
 Units: the output unit works in *normalised* units u = s / 45 deg, so that
-u is in [-1, 1] (DESIGN.md section 7: in degrees the paper's learning rates
-would barely move the output). Distances in the input space are Euclidean
-over the 40 components divided by ``metric_scale``.
+u is in [-1, 1] (docs/architecture.md, "Normalised units": in degrees the
+paper's learning rates would barely move the output). Distances in the input
+space are Euclidean over the 40 components divided by ``metric_scale``.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""World files: the map the simulator builds (DESIGN.md section 5), validated with pydantic.
+"""World files: the map the simulator builds (docs/architecture.md, "World files"), validated with pydantic.
 
 A world is JSON: walls (segments with a thickness), posts (thin cylinders),
 boxes (rotated rectangles), a start pose, a goal and its tolerance. Every
