@@ -1,9 +1,9 @@
 # The few commands people run. Every target creates .venv (Python 3.11) and installs the project first.
 #
 #   make run    install, then run the main job (`teseo run`; pass flags with ARGS="--trials 5 --inproc")
-#   make test   install, then run the test suite
+#   make test   install, then `make check` and the test suite (what CI runs)
+#   make check  install, then lint (ruff), the import contracts (lint-imports) and the type check (mypy)
 #   make bench  install, then run every benchmark script in bench/
-#   make lint   install ruff, then lint everything
 #   make docs   regenerate docs/messages.md from the message models
 #
 # pybullet publishes Linux x86-64 wheels for CPython 3.11 only; with another Python pip compiles it from
@@ -15,7 +15,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: run test bench lint docs schemas install clean
+.PHONY: run test check bench docs schemas install clean
 
 install: $(STAMP)
 
@@ -26,21 +26,22 @@ $(STAMP): pyproject.toml
 	  exit 1; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
 	@touch $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/teseo run $(ARGS)
 
-test: $(STAMP)
+test: check
 	$(BIN)/pytest -q
+
+check: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/lint-imports
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	@for script in bench/bench_*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
-
-lint: $(STAMP)
-	@test -x $(BIN)/ruff || $(BIN)/python -m pip install --quiet -e '.[dev]'
-	$(BIN)/ruff check .
 
 docs: $(STAMP)
 	$(BIN)/python -m schemas.catalogue > docs/messages.md

@@ -11,10 +11,10 @@ import argparse
 import statistics
 import time
 
+from services.local_robot import LocalRobot
 from services.simulator.config import SimConfig
 from services.simulator.core import Body
 from services.simulator.world import load_world
-from teseo.local import LocalRobot
 
 
 def per_call(fn, n: int) -> float:

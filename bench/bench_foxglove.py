@@ -28,8 +28,8 @@ import warnings
 from pathlib import Path
 
 from services.options import ServiceOptions
-from teseo import experiment
-from teseo.experiment import ExperimentConfig, run
+from teseo.experiment import plan as experiment
+from teseo.experiment.plan import ExperimentConfig, run
 
 warnings.simplefilter("ignore", DeprecationWarning)  # the SDK's own foxglove.schemas alias
 

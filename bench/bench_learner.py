@@ -40,7 +40,7 @@ def time_steps(learner: Learner, centres: np.ndarray, steps: int, rng: np.random
     noise = rng.normal(0, 0.01, (steps + 1, 40))
     # the odometry moves on a step a time, so the learner's loop breaker never hands over to the reflexes
     obs = [Observation(np.clip(centres[p] + e, 0, 1), 5.0, 0.0, odom=(0.254 * k, 0.0, 0.0))
-           for k, (p, e) in enumerate(zip(picks, noise))]
+           for k, (p, e) in enumerate(zip(picks, noise, strict=False))]
     learner.observe(obs[0])
     start = time.perf_counter()
     for o in obs[1:]:

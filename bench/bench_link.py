@@ -44,8 +44,8 @@ from runtime.session import free_port, load_config
 from schemas import N_BUMPERS, Header, Pose2D, Scan
 from schemas import topics as T
 from services.options import ServiceOptions
-from teseo.attach import EVERY_SERVICE, Deployment, run_attached, wait_alive
-from teseo.trial_runner import RunnerConfig
+from teseo.experiment.attach import EVERY_SERVICE, Deployment, run_attached, wait_alive
+from teseo.experiment.runner import RunnerConfig
 
 STOP_TRIAL = 10_000  # the trial number of the obstacle scans published after the run
 CASES = {

@@ -1,7 +1,7 @@
 """The speed of ``teseo suite``: trials per second with ``--workers 1`` and ``--workers 2``, in one run.
 
 Runs the same jobs (one world × one seed each, every trial of a seed in order with one learner) through
-:func:`teseo.suite.execute` in this process, then on a Pool of 2 (its start-up included), checks that the
+:func:`teseo.suite_runner.execute` in this process, then on a Pool of 2 (its start-up included), checks that the
 rows are identical, and prints both speeds, their ratio, the CPU time per trial (the Pool's cost shows
 there, whatever else the machine runs) and the machine's load average (other work on the machine takes
 cores from the Pool).
@@ -16,7 +16,7 @@ import os
 import resource
 import time
 
-from teseo import suite
+from teseo.experiment import suite_runner
 
 
 def _cpu_s() -> float:
@@ -25,12 +25,12 @@ def _cpu_s() -> float:
                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
-def timed(jobs: list[suite.Job], workers: int) -> tuple[float, float, list[dict]]:
+def timed(jobs: list[suite_runner.Job], workers: int) -> tuple[float, float, list[dict]]:
     """Wall and CPU seconds to run ``jobs`` on ``workers`` (the Pool's workers have ended when it returns),
     and their rows in (world, seed, trial) order."""
     rows: list[dict] = []
     start, cpu = time.perf_counter(), _cpu_s()
-    suite.execute(jobs, lambda job, job_rows: rows.extend(job_rows), workers=workers)
+    suite_runner.execute(jobs, lambda job, job_rows: rows.extend(job_rows), workers=workers)
     wall, cpu = time.perf_counter() - start, _cpu_s() - cpu
     return wall, cpu, sorted(rows, key=lambda r: (r["world"], r["seed"], r["trial"]))
 
@@ -42,7 +42,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=3)
     parser.add_argument("--max-steps", type=int, default=None, help="default: teseo suite's")
     args = parser.parse_args()
-    plan = suite.plan(args.world or ["office_corridor"], args.seeds, args.trials, max_steps=args.max_steps)
+    plan = suite_runner.plan(args.world or ["office_corridor"], args.seeds, args.trials, max_steps=args.max_steps)
     jobs = plan.jobs()
     trials = len(jobs) * plan.trials
     speeds = {}

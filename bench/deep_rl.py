@@ -6,7 +6,7 @@
 Needs the optional ``[baselines]`` extra (stable-baselines3, a CPU build of torch); not run in CI.
 
 Every training episode is one trial of the same fixed task as ``teseo run``: the world's start,
-its goal, 400 steps at most, the same body, sensing, safety and reinforcement z (teseo/gym_env.py).
+its goal, 400 steps at most, the same body, sensing, safety and reinforcement z (teseo/gym/env.py).
 An episode *succeeds* when it reaches the goal with a true path <= ``--path-factor`` (1.1) x the
 reference path: TESEO's learned path length (``--teseo-path``; default the world's oracle path,
 9.70 m in office_corridor, so the bar is 10.67 m). The number reported per seed is the number of
@@ -85,7 +85,7 @@ def _stop_callback(log: EpisodeLog):
 
 def evaluate(model, world: str, max_steps: int, noise_scale: float, seed: int, episodes: int,
              path_bar_m: float) -> dict:
-    from teseo.gym_env import make_env
+    from teseo.gym.env import make_env
 
     env = make_env(world, max_steps=max_steps, noise_scale=noise_scale, seed=10_000 + seed)
     reached, ok, paths = 0, 0, []
@@ -112,7 +112,7 @@ def train(algo: str, seed: int, steps: int, world: str, max_steps: int, noise_sc
     import torch
     from stable_baselines3 import PPO, SAC
 
-    from teseo.gym_env import make_env
+    from teseo.gym.env import make_env
 
     torch.set_num_threads(1)
     env = EpisodeLog(make_env(world, max_steps=max_steps, noise_scale=noise_scale, seed=seed), path_bar_m)

@@ -1,6 +1,6 @@
 """Why late trials miss: the diagnosis of issue 6's unmet bar, rerunnable.
 
-Runs TESEO exactly as ``bench/learning_results.py`` does (same cores, seeds and per-trial seeds) on
+Runs TESEO exactly as ``bench/seed_runs.py`` does (same cores, seeds and per-trial seeds) on
 ``office_corridor`` and looks at the last ``--late`` trials of every seed: how many are longer than
 1.15x the oracle, how many of those drove into the dead-end strip east of the doorway (below the
 corridor wall, toward the alcove) and which rule chose the step that entered it (``Decision.reason``:
@@ -25,109 +25,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import learning_results
 import numpy as np
 
-from services.learner.config import LearnerConfig
-from services.learner.core import Learner
-from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.local import LocalRobot, run_learning_trial
-
-WORLD = "office_corridor"  # the zones below are drawn on its map (docs/img/office_corridor.png)
-POST_NEAR_M = 0.5  # a collision this near a door post's centre (the body's radius is 0.225 m) is with it
-
-
-def zone(x: float, y: float) -> str:
-    """Where a true position is: the office, below the doorway, the strip and alcove east of it, the corridor."""
-    if y > 4.0:
-        return "corridor"
-    if x > 3.9 and y > 1.8:
-        return "strip"  # east of the doorway's approach, toward the dead-end alcove
-    if y > 3.3:
-        return "doorway"
-    return "office"
-
-
-PARTS = {"infrared": slice(0, 16), "sonar": slice(16, 32), "goal": slice(32, 40)}
-
-
-def nearest_module_exemplar(learner: Learner, x: np.ndarray) -> dict | None:
-    """How far the situation is from the nearest exemplar a module owns, in that exemplar's field widths
-    (1 or more: no module classifies it), and the part of that distance each group of inputs makes
-    alone (the network's own metric, with the other inputs set equal)."""
-    net = learner.net
-    owned = np.flatnonzero(net.owner >= 0)
-    if owned.size == 0:
-        return None
-    widths = net.widths()
-    ratio = net.distances(x, owned) / widths[owned]
-    k = int(owned[np.argmin(ratio)])
-    out = {"widths": float(ratio.min())}
-    for name, part in PARTS.items():
-        only = net.V[k].copy()
-        only[part] = x[part]
-        out[name] = float(net.distances(only, np.array([k]))[0] / widths[k])
-    return out
-
-
-def run_seed(job: tuple[int, int, int, int, dict]) -> list[dict]:
-    """One seed's trials; per trial its ratio, the reasons of the strip entry and of each collision, and zones."""
-    seed, trials, max_steps, late, overrides = job
-    world = load_world(WORLD)
-    oracle = oracle_length_m(world)
-    robot = LocalRobot(world, seed=seed)
-    learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
-    rows = []
-    try:
-        for trial in range(1, trials + 1):
-            seen: dict = {"strip": None, "collisions": [], "zones": Counter(), "new_below_door": []}
-            last: dict = {"zone": None, "near": None}  # where the step started, and its situation's nearest exemplar
-            diagnose = trial > trials // 2  # the distances are reported for the second half only
-
-            def on_observe(observation, last=last, diagnose=diagnose):
-                # one pass over every exemplar: only for a step that starts below the doorway
-                near = diagnose and last["zone"] == "doorway"
-                last["near"] = nearest_module_exemplar(learner, observation.x) if near else None
-
-            def on_step(decision, step, seen=seen, last=last):
-                where = zone(step.truth.pose.x, step.truth.pose.y)
-                seen["zones"][(where, decision.source)] += 1
-                if seen["strip"] is None and where == "strip":
-                    seen["strip"] = decision.reason
-                if step.report.collision:
-                    seen["collisions"].append((decision.reason, step.truth.pose.x, step.truth.pose.y))
-                if decision.reason == "unexperienced" and last["near"] is not None:
-                    seen["new_below_door"].append(last["near"])
-                last["zone"] = where
-
-            row = run_learning_trial(robot, learner, trial, max_steps, seed, on_step, on_observe)
-            rows.append({"seed": seed, "trial": trial, "ratio": row["path_length_m"] / oracle,
-                         "reached": row["reached"], "late": trial > trials - late, **seen})
-    finally:
-        robot.close()
-    return rows
-
-
-def add_seed_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
-    """The options of a learning run on WORLD over seeds (shared with bench/route_reliability.py);
-    ``seeds``: the default."""
-    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=learning_results.seeds_arg(seeds))
-    parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--max-steps", type=int, default=400)
-    parser.add_argument("--workers", type=int, default=2)
-    learning_results.add_set_argument(parser)
-
-
-def add_diagnosis_arguments(parser: argparse.ArgumentParser, seeds: str) -> None:
-    """The options of a late-trial diagnosis (shared with bench/strip_entries.py); ``seeds``: the default."""
-    add_seed_arguments(parser, seeds)
-    parser.add_argument("--late", type=int, default=3, help="how many of the last trials to diagnose")
-
-
-def diagnosis_jobs(args: argparse.Namespace) -> list[tuple[int, int, int, int, dict]]:
-    """One ``run_seed`` job per seed: ``(seed, trials, max_steps, late, overrides)``."""
-    return [(s, args.trials, args.max_steps, args.late, dict(args.set)) for s in args.seeds]
+from teseo.experiment.route_diagnosis import (
+    PARTS,
+    POST_NEAR_M,
+    WORLD,
+    add_diagnosis_arguments,
+    diagnosis_jobs,
+    run_seed,
+)
 
 
 def main() -> None:
@@ -139,7 +47,7 @@ def main() -> None:
         rows = [r for seed_rows in pool.map(run_seed, diagnosis_jobs(args)) for r in seed_rows]
     late = [r for r in rows if r["late"]]
     missed = [r["ratio"] > 1.15 or not r["reached"] for r in late]
-    bad = [r for r, miss in zip(late, missed) if miss]
+    bad = [r for r, miss in zip(late, missed, strict=False) if miss]
     strip = [r for r in bad if r["strip"]]
     print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, trials {args.trials - args.late + 1}-{args.trials} "
           f"of {args.trials}, overrides {overrides or 'none'}")
@@ -148,7 +56,7 @@ def main() -> None:
           + ", ".join(f"{k} {v}" for k, v in Counter(r["strip"] for r in strip).most_common()))
     others = sorted(round(r["ratio"], 2) for r in bad if not r["strip"])
     print(f"  the others: {len(others)}, ratios {others}")
-    print(f"  late trials within 1.15x that entered the strip: {sum(1 for r, miss in zip(late, missed) if r['strip'] and not miss)}")
+    print(f"  late trials within 1.15x that entered the strip: {sum(1 for r, miss in zip(late, missed, strict=False) if r['strip'] and not miss)}")
     collided = Counter(reason for r in late for reason, _, _ in r["collisions"])
     print(f"collisions in the late trials: {sum(collided.values())}, chosen by: "
           + ", ".join(f"{k} {v}" for k, v in collided.most_common()))

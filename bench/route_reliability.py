@@ -35,16 +35,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import late_trials
 import numpy as np
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.local import LocalRobot, run_learning_trial
+from teseo.experiment import route_diagnosis
 
-WORLD = late_trials.WORLD
+WORLD = route_diagnosis.WORLD
 BAR = 1.15
 
 
@@ -92,7 +92,7 @@ def replayed(learner: Learner, seen: list, chosen: list) -> list[tuple[str, str,
     """For each step of a trial, None if ``learner`` would now move as the trial did (within 1 deg), else
     (the rule then, the rule now, whether the same module chooses)."""
     out = []
-    for observation, then in zip(seen, chosen):
+    for observation, then in zip(seen, chosen, strict=False):
         fresh = copy.deepcopy(learner)
         fresh.start_trial("learn")
         now = fresh.observe(observation).decision
@@ -103,7 +103,7 @@ def replayed(learner: Learner, seen: list, chosen: list) -> list[tuple[str, str,
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    late_trials.add_seed_arguments(parser, seeds="0-59")
+    route_diagnosis.add_seed_arguments(parser, seeds="0-59")
     parser.add_argument("--from", dest="first", type=int, default=2, help="the first trial that may count as found")
     parser.add_argument("--rerun-noise-scale", type=float, default=1.0,
                         help="the reruns' noise (1: the run's own draws; 0: a body without noise)")
@@ -115,7 +115,7 @@ def main() -> None:
         results = pool.map(run_seed, jobs)
     found = [r for r in results if r["found_at"] is not None]
     # (trial, the run's trial good, its rerun good) for every trial from the second after a route was found
-    pairs = [(r["found_at"] + k, a, b) for r in found for k, (a, b) in enumerate(zip(r["run"], r["rerun"]), 2)]
+    pairs = [(r["found_at"] + k, a, b) for r in found for k, (a, b) in enumerate(zip(r["run"], r["rerun"], strict=False), 2)]
     n = len(pairs)
     print(f"{WORLD}, seeds {args.seeds[0]}..{args.seeds[-1]}, {args.trials} trials, overrides "
           f"{dict(args.set) or 'none'}, learning at noise x{args.learn_noise_scale}, reruns at noise "

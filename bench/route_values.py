@@ -18,19 +18,19 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import learning_results
 import numpy as np
 
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.world import load_world
-from teseo.local import LocalRobot, run_learning_trial
+from teseo.experiment import seed_runs
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=learning_results.seeds_arg, default=[2, 3, 4, 9])
+    parser.add_argument("--seeds", type=seed_runs.seeds_arg, default=[2, 3, 4, 9])
     parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--show", type=learning_results.seeds_arg, default=[2, 6, 10], help="trials to print")
+    parser.add_argument("--show", type=seed_runs.seeds_arg, default=[2, 6, 10], help="trials to print")
     parser.add_argument("--steps", type=int, default=20, help="steps of each trial to print")
     parser.add_argument("--max-steps", type=int, default=400)
     args = parser.parse_args()

@@ -22,14 +22,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
-from learning_results import add_set_argument, seeds_arg
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.experiment import OBSTACLE_WORLD
-from teseo.local import LocalRobot, run_learning_trial
+from teseo.experiment.plan import OBSTACLE_WORLD
+from teseo.experiment.seed_runs import add_set_argument, seeds_arg
 
 PHASES = (("office_corridor", 15), (OBSTACLE_WORLD, 3), ("office_corridor", 3))
 
@@ -65,7 +65,7 @@ def main() -> None:
         results = pool.map(run_seed, [(s, args.max_steps, overrides) for s in args.seeds])
     print(f"obstacle scenario, seeds {args.seeds[0]}..{args.seeds[-1]}, overrides {overrides or 'none'}")
     print("seed  with the box (3)      without it again (3)")
-    for seed, rows in zip(args.seeds, results):
+    for seed, rows in zip(args.seeds, results, strict=False):
         cells = [f"{r['ratio']:5.2f}{'!' if not r['reached'] else '*' if r['collisions'] else ' '}" for r in rows]
         print(f"{seed:4d}  {' '.join(cells[:3])}   {' '.join(cells[3:])}")
     box = [r for rows in results for r in rows if r["phase"] == 1]

@@ -1,10 +1,10 @@
 """What the network knew where a late trial left the route: each entry into the strip, traced.
 
 For every late trial (the last ``--late``) that drives into the dead-end strip east of the doorway
-(``bench/late_trials.py``'s zones), the three steps up to the entry: where the body got to (true
+(``bench/route_diagnosis.py``'s zones), the three steps up to the entry: where the body got to (true
 position), which rule chose the step (``Decision.reason``), the winning module's b_j and pa_j (as an
 absolute heading, degrees counter-clockwise from +x), the reflexes' estimate b_f of their own move,
-how far the nearest exemplar of a module was (field widths, as ``bench/late_trials.py`` measures it;
+how far the nearest exemplar of a module was (field widths, as ``bench/route_diagnosis.py`` measures it;
 1 or more: no module's field contains the situation) and the best IV.B neighbours (b_m, pa_m as a
 heading, widths away). The network is looked at just before it decides, so the reflex's estimate
 ignores this step's fresh bump memory.
@@ -21,13 +21,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import late_trials
 import numpy as np
 
 from services.learner.config import LearnerConfig
 from services.learner.core import Learner, Observation
+from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.world import load_world
-from teseo.local import LocalRobot, run_learning_trial
+from teseo.experiment import route_diagnosis
 
 
 def heading(obs: Observation, pa: int, step_deg: float) -> int:
@@ -41,7 +41,7 @@ def what_the_network_knew(learner: Learner, obs: Observation) -> dict | None:
     step_deg = learner.config.direction_step_deg
     cls = net.classify(obs.x)
     ratio = net.distances(obs.x) / net.widths()
-    nearest = late_trials.nearest_module_exemplar(learner, obs.x)
+    nearest = route_diagnosis.nearest_module_exemplar(learner, obs.x)
     neighbours = sorted(((float(net.b[m]), heading(obs, int(net.pa[m]), step_deg), float(ratio[net.owner == m].min()))
                          for m in cls.neighbours), reverse=True)
     winner = cls.winner
@@ -52,7 +52,7 @@ def what_the_network_knew(learner: Learner, obs: Observation) -> dict | None:
 
 def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]]:
     seed, trials, max_steps, late, overrides = job
-    robot = LocalRobot(load_world(late_trials.WORLD), seed=seed)
+    robot = LocalRobot(load_world(route_diagnosis.WORLD), seed=seed)
     learner = Learner(LearnerConfig().with_overrides(overrides), rng=np.random.default_rng(seed))
     entries = []
     try:
@@ -65,7 +65,7 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]
             def on_step(decision, step, seen=seen, trial=trial):
                 pose = step.truth.pose
                 seen["steps"].append((pose.x, pose.y, decision.reason, seen["knew"]))
-                if not seen["entered"] and late_trials.zone(pose.x, pose.y) == "strip":
+                if not seen["entered"] and route_diagnosis.zone(pose.x, pose.y) == "strip":
                     seen["entered"] = True
                     entries.append((seed, trial, seen["steps"][-3:]))
 
@@ -77,10 +77,10 @@ def run_seed(job: tuple[int, int, int, int, dict]) -> list[tuple[int, int, list]
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    late_trials.add_diagnosis_arguments(parser, seeds="0-29")
+    route_diagnosis.add_diagnosis_arguments(parser, seeds="0-29")
     args = parser.parse_args()
     with Pool(args.workers) as pool:
-        for entries in pool.map(run_seed, late_trials.diagnosis_jobs(args)):
+        for entries in pool.map(run_seed, route_diagnosis.diagnosis_jobs(args)):
             for seed, trial, steps in entries:
                 print(f"seed {seed} trial {trial}")
                 for x, y, reason, knew in steps:

@@ -2,7 +2,7 @@
 
 For each constant, a few values (everything else at the defaults of ``LearnerConfig``) run TESEO on
 :class:`teseo.local.LocalRobot` for a few seeds -- the same cores and per-trial seeds as
-``teseo run`` and ``bench/learning_results.py`` -- and the learning-curve summary is printed:
+``teseo run`` and ``bench/seed_runs.py`` -- and the learning-curve summary is printed:
 the median path/oracle ratio of trial 1, of the second half of the trials pooled and of the last
 trial; the share of second-half trials within 1.15x the oracle; the seeds whose last trial is
 <= 1.15x with no collision in the last three; step-limit trials; collisions.
@@ -25,12 +25,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import learning_results
 import numpy as np
 
 from services.learner.config import LearnerConfig
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
+from teseo.experiment import seed_runs
 
 #: the sweep: constant -> values tried (the default is always among them)
 SWEEP: dict[str, list] = {
@@ -59,10 +59,10 @@ SWEEP: dict[str, list] = {
 
 
 def run_seed(job: tuple) -> list[dict]:
-    """One seed's trials, exactly as bench/learning_results.py runs them, with a configuration's overrides:
+    """One seed's trials, exactly as bench/seed_runs.py runs them, with a configuration's overrides:
     ``(overrides, world, seed, trials, max_steps, noise_scale, SimConfig)``."""
     overrides, world_name, seed, trials, max_steps, noise, sim = job
-    return learning_results.run_seed((world_name, seed, trials, max_steps, noise,
+    return seed_runs.run_seed((world_name, seed, trials, max_steps, noise,
                                       LearnerConfig().with_overrides(overrides), sim))
 
 
@@ -86,9 +86,9 @@ def summary(results: list[list[dict]]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    learning_results.add_run_arguments(parser)
+    seed_runs.add_run_arguments(parser)
     parser.add_argument("--only", default=",".join(SWEEP), help="constants to sweep (comma list, or 'none')")
-    learning_results.add_set_argument(parser)
+    seed_runs.add_set_argument(parser)
     args = parser.parse_args()
     base = dict(args.set)
     names = [] if args.only == "none" else [n for n in args.only.split(",") if n]
@@ -96,12 +96,12 @@ def main() -> None:
     for name in names:
         for value in SWEEP[name]:
             configs.append((name, value, {**base, name: value}))
-    sim = learning_results.sim_config(args)
+    sim = seed_runs.sim_config(args)
     jobs = [(cfg, args.world, s, args.trials, args.max_steps, args.noise_scale, sim) for _, _, cfg in configs
             for s in args.seeds]
     oracle = oracle_length_m(load_world(args.world))
     print(f"world {args.world}, oracle {oracle:.2f} m, seeds {args.seeds[0]}..{args.seeds[-1]}, "
-          f"{args.trials} trials, noise x{args.noise_scale}{learning_results.sim_label(args)}, "
+          f"{args.trials} trials, noise x{args.noise_scale}{seed_runs.sim_label(args)}, "
           f"overrides {base or 'none'}")
     half = args.trials // 2 + 1
     print(f"{'constant':17s} {'value':>8s}  t1     t{half}-{args.trials}  t{args.trials}   <=1.15  good  limit  collisions")
@@ -116,11 +116,11 @@ def main() -> None:
                   flush=True)
             if not names:
                 lines = []
-                for seed, rows in zip(args.seeds, results):
+                for seed, rows in zip(args.seeds, results, strict=False):
                     cells = " ".join(f"{r['ratio']:5.2f}{'' if r['reached'] else '!'}" for r in rows)
                     lines.append(f"{cells}  coll {' '.join(str(r['collisions']) for r in rows)}")
                     print(f"  seed {seed:>2}  {lines[-1]}")
-                never = sum(learning_results.never_found(rows, seed_good(rows)) for rows in results)
+                never = sum(seed_runs.never_found(rows, seed_good(rows)) for rows in results)
                 print(f"  of the {s['seeds'] - s['good']} seeds not good, {never} never had a trial within 1.15x "
                       f"(a route never found) and {s['seeds'] - s['good'] - never} had one (found, then lost or "
                       f"a late collision); {len(set(lines))} distinct runs (different rows above)")

@@ -29,9 +29,9 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from services.controllers.apf import ApfConfig, ApfController
-from services.controllers.evaluate import run_controller
-from services.controllers.reflexes import ReflexController
+from services.controllers.reflex_baseline import ReflexController
 from services.controllers.vfh import VfhConfig, VfhController
+from services.local_robot import run_controller
 from services.robot import NOMAD
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import Start, World, load_world

@@ -135,6 +135,7 @@ class Bus:
         replies = []
         for reply in self.session.get(self.key(topic.name), payload=encode(request), timeout=timeout):
             if reply.ok is None:
+                assert reply.err is not None  # a zenoh reply is either ok or an error
                 self.reject(topic.name, "reply_error", reply.err.payload.to_bytes().decode(errors="replace"))
                 continue
             msg = self._decode(topic, reply.ok.payload.to_bytes(), topic.reply)

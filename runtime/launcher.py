@@ -296,8 +296,8 @@ class Launcher:
         return child.proc.pid
 
     def _add(self, spec: ChildSpec) -> int:
-        if spec.name in self._children and self._children[spec.name].proc is not None \
-                and self._children[spec.name].proc.poll() is None:
+        existing = self._children.get(spec.name)
+        if existing is not None and existing.proc is not None and existing.proc.poll() is None:
             raise ValueError(f"a child named {spec.name!r} is already running")
         child = _Child(spec)
         self._children[spec.name] = child
@@ -353,19 +353,19 @@ class Launcher:
 
     def _terminate(self, children: list[_Child]) -> None:
         """SIGTERM the groups, wait up to ``grace_s``, SIGKILL what is left, reap."""
-        running = [c for c in children if c.proc is not None and c.proc.poll() is None]
-        for child in running:
-            _killpg(child.proc.pid, signal.SIGTERM)
+        running = [(c, c.proc) for c in children if c.proc is not None and c.proc.poll() is None]
+        for _, proc in running:
+            _killpg(proc.pid, signal.SIGTERM)
         deadline = time.monotonic() + self.grace_s
-        for child in running:
+        for child, proc in running:
             try:
-                child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 log.warning("child %s (pid %d) ignored SIGTERM for %.1f s: SIGKILL",
-                            child.spec.name, child.proc.pid, self.grace_s)
-        for child in running:  # the group too: a grandchild must not survive its parent
-            _killpg(child.proc.pid, signal.SIGKILL)
-            child.proc.wait()
+                            child.spec.name, proc.pid, self.grace_s)
+        for _, proc in running:  # the group too: a grandchild must not survive its parent
+            _killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
     def _stop_all(self) -> None:
         self._stopping = True
@@ -373,11 +373,11 @@ class Launcher:
         for child in children:
             child.respawn_at = None
             child.expect_exit = True
-        running = [c for c in children if c.proc is not None and c.proc.poll() is None]
-        self._terminate(running)
-        for child in running:
-            self._emit(ChildEvent(child.spec.name, "stopped", pid=child.proc.pid,
-                                  returncode=child.proc.returncode, respawns=child.respawns))
+        running = [(c, c.proc) for c in children if c.proc is not None and c.proc.poll() is None]
+        self._terminate([c for c, _ in running])
+        for child, proc in running:
+            self._emit(ChildEvent(child.spec.name, "stopped", pid=proc.pid,
+                                  returncode=proc.returncode, respawns=child.respawns))
 
 
 def _killpg(pid: int, sig: int) -> None:

@@ -187,9 +187,10 @@ class LinkEmulator:
         self._ready = threading.Event()
         self._stopped = threading.Event()
         self._error: BaseException | None = None
-        self._up_event: asyncio.Event | None = None
-        self._down_event: asyncio.Event | None = None
-        self._wake: asyncio.Event | None = None
+        # made by _main, on the loop they belong to, before anything waits on or sets them
+        self._up_event: asyncio.Event
+        self._down_event: asyncio.Event
+        self._wake: asyncio.Event
         self._conns: set[tuple[asyncio.StreamWriter, asyncio.StreamWriter | None]] = set()
         self._tasks: set[asyncio.Task] = set()
         self.address: tuple[str, int] | None = None
@@ -226,7 +227,9 @@ class LinkEmulator:
     @property
     def endpoint(self) -> str:
         """The listening address as ``HOST:PORT`` (prefix it with ``tls/`` or ``tcp/`` for Zenoh)."""
-        host, port = self.address
+        address = self.address
+        assert address is not None, "endpoint is known once start() returned"
+        host, port = address
         return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
     def wait_stopped(self, timeout: float | None = None) -> bool:
@@ -352,7 +355,7 @@ class LinkEmulator:
             _abort(writer)
             return
         pair: list = [writer, None]
-        key = (writer, None)
+        key: tuple[asyncio.StreamWriter, asyncio.StreamWriter | None] = (writer, None)
         self._conns.add(key)
         try:
             await self._up_event.wait()  # hold mode: the target is reached only while the link is up

@@ -6,9 +6,11 @@ import logging
 import signal
 import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Self
+from typing import TYPE_CHECKING, Any, Self
 
 if TYPE_CHECKING:  # zenoh is imported when a session is opened, so signal helpers stay light
+    from types import FrameType
+
     import zenoh
 
 log = logging.getLogger("teseo.service")
@@ -27,7 +29,8 @@ class StopSignals:
     def __init__(self, event: threading.Event | None = None):
         self.event = event or threading.Event()
         self.received: list[int] = []
-        self._previous: dict[int, object] = {}
+        # what signal.getsignal returns: a handler, SIG_DFL / SIG_IGN (ints), or None (not set from Python)
+        self._previous: dict[int, Callable[[int, FrameType | None], Any] | int | None] = {}
 
     def _handler(self, signum, frame) -> None:
         self.received.append(signum)

@@ -17,6 +17,7 @@ import json
 import os
 import re
 import socket
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
@@ -50,12 +51,12 @@ _ENV_REF = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
 
 def expand_env(text: str, source: str = "profile", env: dict[str, str] | None = None) -> str:
     """Replace every ``${NAME}`` / ``${NAME:-default}`` in ``text``; KeyError names an unset variable."""
-    env = os.environ if env is None else env
+    environ: Mapping[str, str] = os.environ if env is None else env
 
     def value(match: re.Match) -> str:
         name, default = match.group(1), match.group(2)
-        if name in env and env[name] != "":
-            return env[name]
+        if name in environ and environ[name] != "":
+            return environ[name]
         if default is not None:
             return default
         raise KeyError(f"{source} needs the environment variable {name} (see docs/deploy.md)")

@@ -20,13 +20,17 @@ import difflib
 import functools
 import json
 import typing
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar, cast, dataclass_transform
 
 from pydantic import ConfigDict, Field, TypeAdapter, ValidationError
 from pydantic.dataclasses import dataclass as _pydantic_dataclass
 from pydantic.errors import PydanticInvalidForJsonSchema
 
-C = TypeVar("C")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T")  # a class that :func:`settings` makes a configuration
+C = TypeVar("C", bound="DataclassInstance")  # a configuration: a dataclass instance
 
 # -- bounded types for the configurations' annotations -------------------------------------------------
 NonNegative = Annotated[float, Field(ge=0.0)]
@@ -42,11 +46,13 @@ QuarterTurnDeg = Annotated[float, Field(ge=0.0, le=90.0)]
 STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
-def settings(cls: type[C]) -> type[C]:
+@dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field, Field))
+def settings(cls: type[T]) -> type[T]:
     """``cls`` (annotations with bounds) as a frozen pydantic dataclass with :data:`STRICT` validation.
     Attribute access, ``dataclasses.replace`` (which validates again) and ``asdict`` work as for any
     dataclass."""
-    return _pydantic_dataclass(frozen=True, config=STRICT)(cls)
+    # pydantic's own stub types the result as a bare PydanticDataclass; it is ``cls`` made a dataclass
+    return cast("type[T]", _pydantic_dataclass(frozen=True, config=STRICT)(cls))
 
 
 # -- reading values ------------------------------------------------------------------------------------
@@ -79,8 +85,9 @@ def _describe(schema: dict) -> str:
     kind = schema.get("type")
     if kind == "array" and "prefixItems" in schema:  # a tuple of fixed length
         return f"a list of {len(schema['prefixItems'])}, each {_describe(schema['prefixItems'][0])}"
-    noun = {"number": "a number", "integer": "an integer", "boolean": "true or false", "string": "text",
-            "null": "null", "array": "a list"}.get(kind, f"a {kind}")
+    nouns: dict[str | None, str] = {"number": "a number", "integer": "an integer", "boolean": "true or false",
+                                    "string": "text", "null": "null", "array": "a list"}
+    noun = nouns.get(kind, f"a {kind}")
     low = (">=", schema["minimum"]) if "minimum" in schema else (">", schema.get("exclusiveMinimum"))
     high = ("<=", schema["maximum"]) if "maximum" in schema else ("<", schema.get("exclusiveMaximum"))
     if low[1] is not None and high[1] is not None:

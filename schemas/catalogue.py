@@ -12,8 +12,9 @@ import json
 import sys
 import types
 import typing
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, cast
 
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
@@ -118,7 +119,8 @@ def markdown() -> str:
         for name, field in model.model_fields.items():
             default = "required" if field.default is PydanticUndefined else f"`{field.default!r}`"
             if field.default_factory is not None:
-                default = f"`{field.default_factory()!r}`"
+                # the messages' factories take no argument (list, dict, a model), none the validated data
+                default = f"`{cast('Callable[[], Any]', field.default_factory)()!r}`"
             out.append(f"| `{name}` | {_cell(type_text(field.annotation, field.metadata))} | {_cell(default)} |")
         out.append("")
     return "\n".join(out)

@@ -26,3 +26,19 @@ class ServiceOptions:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def options_to_argv(options: ServiceOptions) -> list[str]:
+    """The flags that :func:`options_from_args` turns back into ``options`` (the launcher uses it)."""
+    # --flag=VALUE, so that a value starting with "-" (a path, say) is not taken for a flag.
+    argv = [f"--robot={options.robot}", f"--world={options.world}", f"--seed={options.seed}",
+            f"--stepping={options.stepping}", f"--noise-scale={float(options.noise_scale)!r}",
+            f"--controller={options.controller}"]
+    if options.gui:
+        argv.append("--gui")
+    if options.checkpoint_dir is not None:
+        argv.append(f"--checkpoint-dir={options.checkpoint_dir}")
+    if options.resume:
+        argv.append("--resume")
+    argv += [f"--extra={key}={value}" for key, value in options.extra.items()]
+    return argv

@@ -11,10 +11,10 @@ import pytest
 from runtime.codec import DecodeError, decode
 from schemas import topics as T
 from services.options import ServiceOptions
-from teseo.experiment import ExperimentConfig, clearance_for_spec, plan_trials
-from teseo.fuzz import DECODE_REJECTIONS, FLOODED, KINDS, UNDECODABLE, BadPayloads, Flood
-from teseo.launch import System
-from teseo.trial_runner import RunnerConfig, TrialRunner, TrialSink
+from teseo.experiment.launch import System
+from teseo.experiment.plan import ExperimentConfig, clearance_for_spec, plan_trials
+from teseo.experiment.runner import RunnerConfig, TrialRunner, TrialSink
+from teseo.tools.fuzz import DECODE_REJECTIONS, FLOODED, KINDS, UNDECODABLE, BadPayloads, Flood
 
 #: The keys each service subscribes to ("runner": the experiment's own bus).
 SUBSCRIBED = {

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from schemas import N_BUMPERS, BeaconReading, Header, Point2D, Pose2D, Scan, Situation, TrialControl
+from services.local_robot import LocalRobot, run_learning_trial
 from services.options import ServiceOptions
 from services.sensing.core import SensingCore, beacon_goal
 from services.simulator.beacon import BeaconNoise, beacon_range, in_line_of_sight, sight
 from services.simulator.config import SimConfig
 from services.simulator.core import Body
 from services.simulator.world import load_world, parse_world, primitives
-from teseo.experiment import ExperimentConfig, run
-from teseo.local import LocalRobot, run_learning_trial
-from teseo.records import read_jsonl
+from teseo.analysis.run_folder import read_jsonl
+from teseo.experiment.plan import ExperimentConfig, run
 
 EXACT = BeaconNoise(bearing_deg=0.0, range_fraction=0.0, miss_p=0.0)
 ROOM = {"name": "beacon_room",

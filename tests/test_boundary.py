@@ -8,8 +8,8 @@ import pytest
 from services.learner.boundary import BoundaryFollower
 from services.learner.config import LearnerConfig, ReflexConfig
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.config import SimConfig
-from teseo.local import LocalRobot, run_learning_trial
 
 CFG = ReflexConfig(follow_after_steps=3, follow_progress_m=0.3, follow_open_m=0.9, lookahead_m=0.5)
 ALL = np.ones(16, dtype=bool)

@@ -15,9 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from schemas.base import ROBOT_ID_PATTERN
-from services.options import ServiceOptions
+from services.options import ServiceOptions, options_to_argv
 from services.registry import SERVICE_NAMES, UnknownServiceError, build_service, builder_path, parse_service
-from teseo.cli import build_parser, main, options_from_args, options_to_argv
+from teseo.cli import build_parser, main
+from teseo.commands.common import options_from_args
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -26,7 +27,7 @@ _BLOCKED_HELP = """
 import sys
 from importlib.abc import MetaPathFinder
 BLOCKED = ("zenoh", "pybullet", "services.simulator", "services.sensing", "services.safety",
-           "services.evaluator", "services.learner", "services.controllers", "teseo.experiment")
+           "services.evaluator", "services.learner", "services.controllers", "teseo.experiment.plan")
 class Block(MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         if any(name == b or name.startswith(b + ".") for b in BLOCKED):
@@ -115,7 +116,7 @@ def test_unknown_service_is_an_error_listing_the_valid_names(capsys):
 
 
 def test_unknown_service_in_run_is_an_error_before_anything_starts(capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "teseo.experiment", None)  # force the bring-up fallback
+    monkeypatch.setitem(sys.modules, "teseo.experiment.plan", None)  # force the bring-up fallback
     err = _error(["run", "--services", "sensing,planner"], capsys)
     assert "unknown service 'planner'" in err
 
@@ -137,7 +138,7 @@ _OPTIONS = st.builds(
 
 
 def test_the_cli_checks_robot_ids_as_the_schemas_do():
-    from teseo.cli import _ROBOT_ID
+    from teseo.commands.common import ROBOT_ID as _ROBOT_ID
     assert _ROBOT_ID.pattern == ROBOT_ID_PATTERN
     assert re.match(ROBOT_ID_PATTERN, "--") is None  # argparse would read --robot=-- as no value at all
     for bad in ("-r1", "", "r/1", "x" * 33):
@@ -157,9 +158,7 @@ def test_options_survive_the_trip_through_command_line_flags(options):
 
 def test_run_calls_the_experiment_when_it_exists(monkeypatch):
     seen = []
-    experiment = types.ModuleType("teseo.experiment")
-    experiment.run_experiment = lambda args: seen.append(args) or 3
-    monkeypatch.setitem(sys.modules, "teseo.experiment", experiment)
+    monkeypatch.setattr("teseo.commands.run.run_experiment", lambda args: seen.append(args) or 3)
     assert main(["run", "--trials", "2", "--world", "w.json", "--inproc", "--controller", "apf"]) == 3
     (args,) = seen
     assert (args.trials, args.world, args.inproc, args.controller, args.max_steps) == (2, "w.json", True, "apf", None)
@@ -167,7 +166,7 @@ def test_run_calls_the_experiment_when_it_exists(monkeypatch):
 
 
 def test_run_without_experiment_brings_the_services_up_and_stops_them(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "teseo.experiment", None)
+    monkeypatch.setitem(sys.modules, "teseo.experiment.plan", None)
     code = main(["run", "--inproc", "--robot", "r3",
                  "--services", "echo=test_processes:build_echo,other=test_processes:build_echo"])
     out = capsys.readouterr().out
@@ -180,7 +179,7 @@ def test_run_without_experiment_brings_the_services_up_and_stops_them(monkeypatc
 def test_run_in_separate_processes_reports_each_pid(subprocess_env):
     env = dict(subprocess_env)
     env["PYTHONPATH"] = f"{ROOT / 'tests'}:{env['PYTHONPATH']}"
-    blocker = "import sys; sys.modules['teseo.experiment'] = None\nfrom teseo.cli import main\nsys.exit(main())"
+    blocker = "import sys; sys.modules['teseo.experiment.plan'] = None\nfrom teseo.cli import main\nsys.exit(main())"
     result = subprocess.run([sys.executable, "-c", blocker, "run", "--no-respawn",
                              "--services", "echo=test_processes:build_echo"], env=env, cwd=ROOT,
                             capture_output=True, text=True, timeout=60, check=False)
@@ -192,16 +191,16 @@ def test_run_in_separate_processes_reports_each_pid(subprocess_env):
 
 
 def test_run_reports_a_service_that_cannot_start(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "teseo.experiment", None)
+    monkeypatch.setitem(sys.modules, "teseo.experiment.plan", None)
     assert main(["run", "--inproc", "--services", "simulator=no_such_module:build"]) == 1
     assert "no_such_module is not available" in capsys.readouterr().err
 
 
 def test_worlds_and_oracle_delegate_to_the_simulator_and_print_json(monkeypatch, capsys):
-    fake = types.ModuleType("services.simulator.cli")
+    fake = types.ModuleType("services.simulator.listing")
     fake.worlds_main = lambda: [{"name": "office_corridor"}]
     fake.oracle_main = lambda world: {"world": world, "length_m": 12.5}
-    monkeypatch.setitem(sys.modules, "services.simulator.cli", fake)
+    monkeypatch.setitem(sys.modules, "services.simulator.listing", fake)
     assert main(["worlds", "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == [{"name": "office_corridor"}]
     assert main(["oracle", "--world", "office_corridor", "--json"]) == 0
@@ -249,7 +248,7 @@ def test_signal_to_teseo_run_stops_every_service_process(sig, subprocess_env):
     # Ctrl-C's handler, even when this test runs in a background job (which starts with SIGINT ignored, and
     # Python then leaves it ignored)
     blocker = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
-               "sys.modules['teseo.experiment'] = None\nfrom teseo.cli import main\nsys.exit(main())")
+               "sys.modules['teseo.experiment.plan'] = None\nfrom teseo.cli import main\nsys.exit(main())")
     proc = subprocess.Popen([sys.executable, "-c", blocker, "run", "--alive-timeout", "120", "--services",
                              "echo=test_processes:build_echo,mute=test_processes:build_mute"],
                             env=env, cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
@@ -347,11 +346,11 @@ def test_version_is_the_installed_distributions(capsys):
 
 
 def test_eval_prints_a_table_by_default_and_json_with_the_flag(monkeypatch, capsys):
-    import teseo.evaluate
+    import teseo.experiment.greedy_eval
 
     report = {"checkpoint": "x", "n_episodes": 2, "success_rate": 0.5, "spl": 0.41234, "mean_path_ratio": None,
               "episodes": [{"reason": "goal"}, {"reason": "step_limit"}]}
-    monkeypatch.setattr(teseo.evaluate, "evaluate", lambda *a, **k: report)
+    monkeypatch.setattr(teseo.experiment.greedy_eval, "evaluate", lambda *a, **k: report)
     assert main(["eval", "--checkpoint", "x", "--no-plots"]) == 0
     assert capsys.readouterr().out.splitlines() == ["checkpoint       x", "n_episodes       2",
                                                     "success_rate     0.500", "spl              0.412",

@@ -19,7 +19,7 @@ from services.node import Node
 from services.options import ServiceOptions
 from services.simulator.node import SimulatorNode, build
 from services.simulator.world import load_world
-from teseo.conformance import Check, ConformanceConfig, Suite, table
+from teseo.tools.body_conformance import Check, ConformanceConfig, Suite, table
 
 FAST = {"sim.verdict_timeout_s": "0.5"}  # the missed-verdict check waits this long
 

@@ -10,9 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from schemas import Header, Pose2D, Reinforcement, Situation
+from services.controllers import make_controller
 from services.controllers.apf import ApfConfig, ApfController, total_force
-from services.controllers.base import free_ranges, make_controller
-from services.controllers.reflexes import ReflexController
+from services.controllers.controller import free_ranges
+from services.controllers.reflex_baseline import ReflexController
 from services.controllers.vfh import (
     VfhConfig,
     VfhController,

@@ -25,8 +25,8 @@ from runtime.linkem import LinkEmulator
 from runtime.session import free_port, load_config
 from schemas import topics as T
 from services.options import ServiceOptions
-from teseo.attach import Deployment, run_attached
-from teseo.trial_runner import RunnerConfig
+from teseo.experiment.attach import Deployment, run_attached
+from teseo.experiment.runner import RunnerConfig
 from tests.helpers import wait_until
 from tests.test_faults import write_hall
 

@@ -27,9 +27,10 @@ from schemas import (
 from schemas import topics as T
 from services.node import Node
 from services.options import ServiceOptions
-from teseo.experiment import ExperimentConfig, Progress, plan_trials, run, trial_line
-from teseo.records import RunFolderExists, create_run_dir, read_jsonl, read_trajectory
-from teseo.trial_runner import RunError, RunnerConfig, TrialBook, TrialRunner, TrialSpec
+from teseo.analysis.run_folder import RunFolderExists, create_run_dir, read_jsonl, read_trajectory
+from teseo.experiment.book import TrialBook, TrialSpec
+from teseo.experiment.plan import ExperimentConfig, Progress, plan_trials, run, trial_line
+from teseo.experiment.runner import RunError, RunnerConfig, TrialRunner
 
 R = "r1"
 
@@ -445,7 +446,8 @@ def test_a_short_run_writes_every_output_with_its_keys(short_run):
 
 
 def test_eval_runs_the_greedy_policy_of_the_checkpoint_from_random_office_starts(short_run, tmp_path):
-    from teseo.evaluate import evaluate, start_region
+    from teseo.analysis.free_space import start_region
+    from teseo.experiment.greedy_eval import evaluate
 
     out, result = short_run
     report = evaluate(out, starts=2, max_steps=8, inproc=True, out=tmp_path / "eval", quiet=True, plots=False)
@@ -466,7 +468,7 @@ def test_eval_runs_the_greedy_policy_of_the_checkpoint_from_random_office_starts
 
 
 def test_spl_weights_each_success_by_oracle_over_path():
-    from teseo.evaluate import metrics, spl
+    from teseo.analysis.navigation_metrics import metrics, spl
 
     episodes = [{"reached": True, "path_length_m": 10.0, "oracle_length_m": 8.0, "collisions": 0, "steps": 40},
                 {"reached": True, "path_length_m": 7.0, "oracle_length_m": 8.0, "collisions": 0, "steps": 30},
@@ -479,8 +481,8 @@ def test_spl_weights_each_success_by_oracle_over_path():
 def test_sampled_starts_are_in_the_office_and_clear_of_obstacles():
     from services.robot import NOMAD
     from services.simulator.world import load_world
-    from teseo.evaluate import sample_starts
-    from teseo.experiment import clearance_function
+    from teseo.analysis.free_space import sample_starts
+    from teseo.experiment.plan import clearance_function
 
     world = load_world("office_corridor")
     gap = clearance_function(world)
@@ -493,7 +495,7 @@ def test_sampled_starts_are_in_the_office_and_clear_of_obstacles():
 # -- the command line ------------------------------------------------------------------------------------------
 def test_run_options_become_the_experiment_config():
     from teseo.cli import build_parser
-    from teseo.experiment import config_from_args
+    from teseo.commands.run import config_from_args
 
     args = build_parser().parse_args(["run", "--scenario", "obstacle", "--phases", "4,2,1", "--seed", "9",
                                       "--inproc", "--stall-timeout", "5", "--no-plots"])
@@ -537,8 +539,8 @@ def test_eval_and_plot_help_need_no_service_module(subprocess_env):
 def test_the_zenoh_run_drives_the_same_trajectories_as_the_cores_composed_locally(short_run):
     """LocalRobot + the learner core, stepped by hand with the run's seeds, retrace the run exactly."""
     from services.learner.core import Feedback, Learner, Observation
+    from services.local_robot import LocalRobot
     from services.simulator.core import trial_seed
-    from teseo.local import LocalRobot
 
     out, _ = short_run
     seed, max_steps = 3, 15

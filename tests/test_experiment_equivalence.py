@@ -15,8 +15,8 @@ import json
 import pytest
 
 from services.options import ServiceOptions
-from teseo.experiment import ExperimentConfig, run
-from teseo.records import read_jsonl
+from teseo.analysis.run_folder import read_jsonl
+from teseo.experiment.plan import ExperimentConfig, run
 
 NOT_COMPARED = {"wall_s"}  # the only fields that depend on the clock
 

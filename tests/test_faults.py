@@ -23,8 +23,9 @@ from services.learner import checkpoint
 from services.learner.core import Learner
 from services.learner.node import LearnerNode, learner_snapshot
 from services.options import ServiceOptions
-from teseo.launch import System
-from teseo.trial_runner import RunnerConfig, TrialBook, TrialRunner, TrialSink, TrialSpec
+from teseo.experiment.book import TrialBook, TrialSpec
+from teseo.experiment.launch import System
+from teseo.experiment.runner import RunnerConfig, TrialRunner, TrialSink
 from tests.helpers import wait_until
 
 HALL = {"name": "test_hall",
@@ -104,7 +105,7 @@ def test_a_killed_learner_leaves_the_robot_still_and_resumes_from_its_checkpoint
         # nothing learned before the checkpoint is lost: every module is there, with at least its exemplars
         assert len(snap.modules) >= len(expected.modules) > 0
         assert all(len(after.exemplars) >= len(before.exemplars)
-                   for before, after in zip(expected.modules, snap.modules))
+                   for before, after in zip(expected.modules, snap.modules, strict=False))
         assert snap.steps_done > expected.steps_done and snap.trials_done == expected.trials_done + 1
         tester.close()
 

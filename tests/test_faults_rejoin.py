@@ -33,7 +33,7 @@ from services.options import ServiceOptions
 from services.sensing.core import code_ir, code_sonar, goal_units
 from services.simulator.core import reset_rejection
 from services.step_node import StepJoin
-from teseo.trial_runner import TrialBook, TrialSpec
+from teseo.experiment.book import TrialBook, TrialSpec
 from tests.helpers import status, wait_until
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from runtime.launcher import ChildSpec, Launcher
 from services.options import ServiceOptions
-from teseo.launch import System
+from teseo.experiment.launch import System
 
 
 def _cmdline(pid: int) -> list[str]:

@@ -1,4 +1,4 @@
-"""Foxglove: the pure view of our messages (teseo.foxglove_view), a recording's Foxglove channels, the live server."""
+"""Foxglove: the pure view of our messages (teseo.tools.foxglove_view), a recording's Foxglove channels, the live server."""
 
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ from services.options import ServiceOptions
 from services.robot import NOMAD
 from services.simulator.oracle import oracle_length_m
 from services.simulator.world import load_world
-from teseo.experiment import ExperimentConfig, run
-from teseo.foxglove_view import FoxgloveView, Out, encoded, topic
-from teseo.recording import RECORDING_NAME, Recorder
+from teseo.experiment.plan import ExperimentConfig, run
+from teseo.tools.foxglove_view import FoxgloveView, Out, encoded, topic
+from teseo.tools.recorder import RECORDING_NAME, Recorder
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # the SDK's own foxglove.schemas alias
 
@@ -211,7 +211,7 @@ def test_a_recording_has_the_foxglove_channels_beside_the_msgpack_ones_on_wall_c
 def test_the_live_server_advertises_the_foxglove_channels_to_a_websocket_client():
     from websockets.asyncio.client import connect
 
-    from teseo.foxglove_live import LiveServer
+    from teseo.tools.foxglove_live import LiveServer
 
     live = LiveServer(port=0)  # loopback, a free port
     with zenoh.open(isolated_config()) as session, Recorder(session, None, robot=R, live=live) as recorder:
@@ -238,7 +238,7 @@ def test_the_live_server_advertises_the_foxglove_channels_to_a_websocket_client(
 def test_the_shipped_layout_is_the_one_the_module_builds_and_names_the_channels():
     from pathlib import Path
 
-    from teseo.foxglove_layout import build
+    from teseo.tools.foxglove_layout import build
 
     shipped = json.loads((Path(__file__).resolve().parent.parent / "deploy" / "foxglove-layout.json").read_text())
     assert shipped == build(R)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import teseo  # noqa: F401 -- registers the environments
-from teseo.gym_env import ENVS, TeseoNavEnv, make_env
-from teseo.local import LocalRobot
+import teseo.gym  # noqa: F401 -- registers the environments
+from services.local_robot import LocalRobot
+from teseo.gym.env import ENVS, TeseoNavEnv, make_env
 
 
 @pytest.fixture
@@ -32,7 +32,7 @@ def test_the_env_passes_gymnasium_s_env_checker_without_warnings():
     e.close()
 
 
-@pytest.mark.parametrize("env_id", ["teseo/OfficeCorridor-v0", "teseo.gym_env:teseo/OfficeCorridor-v0"])
+@pytest.mark.parametrize("env_id", ["teseo/OfficeCorridor-v0", "teseo.gym:teseo/OfficeCorridor-v0"])
 def test_gymnasium_make_builds_the_office_corridor_task(env_id):
     e = gym.make(env_id, max_steps=5)
     assert isinstance(e.unwrapped, TeseoNavEnv) and e.unwrapped.world.name == "office_corridor"
@@ -137,17 +137,25 @@ def test_info_counts_collisions_and_emergency_stops_of_the_episode(env):
 
 
 def test_the_installed_package_registers_the_env_from_any_folder(tmp_path, subprocess_env):
-    """``import teseo`` as installed (not the checkout on sys.path) registers the ids: the pip install works."""
-    code = "import gymnasium, teseo; env = gymnasium.make('teseo/OfficeCorridor-v0'); env.reset(seed=0); env.close()"
+    """``import teseo.gym`` as installed (not the checkout on sys.path) registers the ids: the pip install works."""
+    code = "import gymnasium, teseo.gym; env = gymnasium.make('teseo/OfficeCorridor-v0'); env.reset(seed=0); env.close()"
     env = {k: v for k, v in subprocess_env.items() if k != "PYTHONPATH"}
     result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                             timeout=60, check=False)
     assert result.returncode == 0, result.stderr
 
 
+def test_import_teseo_loads_neither_gymnasium_nor_matplotlib(subprocess_env):
+    """The services and the command line import ``teseo``: it must stay light (the envs are ``teseo.gym``)."""
+    code = "import sys, teseo, teseo.cli; print(sorted(m for m in ('gymnasium', 'matplotlib') if m in sys.modules))"
+    result = subprocess.run([sys.executable, "-c", code], env=subprocess_env, capture_output=True, text=True,
+                            timeout=60, check=True)
+    assert result.stdout.strip() == "[]"
+
+
 def test_every_bundled_world_has_an_id_and_every_spec_a_step_limit():
     from services.simulator.world import bundled_worlds
-    from teseo.gym_env import DEFAULT_MAX_STEPS, env_id
+    from teseo.gym.env import DEFAULT_MAX_STEPS, env_id
 
     assert sorted(ENVS.values()) == bundled_worlds()
     assert env_id("office_corridor_goal2") == "teseo/OfficeCorridorGoal2-v0"

@@ -145,7 +145,7 @@ def test_respawn_backs_off_exponentially_and_gives_up_after_max_respawns():
     assert delays == pytest.approx([0.02, 0.04, 0.08])
     starts = [e.time for e in launcher.events if e.kind == "started"]
     exits = [e.time for e in launcher.events if e.kind == "exited"]
-    assert all(start >= exit_ + delay for start, exit_, delay in zip(starts[1:], exits, delays))
+    assert all(start >= exit_ + delay for start, exit_, delay in zip(starts[1:], exits, delays, strict=False))
     assert {e.returncode for e in launcher.events if e.kind == "exited"} == {7}
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.robot import wrap_deg
-from teseo.local import LocalRobot, run_learning_trial
 
 
 @pytest.fixture(scope="module")

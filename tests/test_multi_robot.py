@@ -10,9 +10,9 @@ from __future__ import annotations
 import threading
 
 from services.options import ServiceOptions
-from teseo.experiment import ExperimentConfig, clearance_for_spec, plan_trials
-from teseo.launch import System
-from teseo.trial_runner import RunnerConfig, TrialRunner, TrialSink
+from teseo.experiment.launch import System
+from teseo.experiment.plan import ExperimentConfig, clearance_for_spec, plan_trials
+from teseo.experiment.runner import RunnerConfig, TrialRunner, TrialSink
 
 ROBOTS = {"r1": ServiceOptions(robot="r1", world="tuning_room", seed=1),
           "r2": ServiceOptions(robot="r2", world="office_corridor", seed=2)}

@@ -2,7 +2,7 @@
 
 The robot's namespace runs the router (deploy/onboard-router.json5) and the onboard services, the base
 station's the learner (deploy/offboard.json5), which reaches the robot over mutual TLS across the veth
-link; the experiment's trials run from a session on the robot (python -m teseo.attach). Needs root and
+link; the experiment's trials run from a session on the robot (python -m teseo.experiment.attach). Needs root and
 the ``ip`` tool (iproute2); without them the test skips and says why. The namespaces get names unique to
 the run and are always deleted, with every process left in them (all started by this test).
 """
@@ -22,7 +22,7 @@ import pytest
 
 from runtime.certs import CertsUnavailable, make_certs
 from services.options import ServiceOptions
-from teseo.attach import Deployment
+from teseo.experiment.attach import Deployment
 
 ROOT = Path(__file__).resolve().parent.parent
 TLS_PORT, TCP_PORT = 7448, 7447  # a fresh namespace has every port free
@@ -109,7 +109,7 @@ def test_learner_on_another_host_over_tls_a_short_run_completes(hosts, tmp_path)
                             robot_ns=hosts.robot, base_ns=hosts.base)
     env = deployment._env()
     with deployment:
-        driver = hosts.run(hosts.robot, [sys.executable, "-m", "teseo.attach", "--connect", deployment.tcp_endpoint,
+        driver = hosts.run(hosts.robot, [sys.executable, "-m", "teseo.experiment.attach", "--connect", deployment.tcp_endpoint,
                                          "--trials", "2", "--max-steps", "12", "--alive-timeout", "60"],
                            timeout=240, env=env)
         pids = deployment.launcher.pids()

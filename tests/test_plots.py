@@ -10,13 +10,13 @@ import pytest
 
 from services.learner import checkpoint
 from services.learner.core import Learner
+from services.local_robot import LocalRobot, run_learning_trial
 from services.robot import NOMAD
 from services.simulator.world import load_world
-from teseo.evaluate import field_points, start_room
-from teseo.experiment import clearance_function
-from teseo.local import LocalRobot, run_learning_trial
-from teseo.plots import plot_policy_field, plot_run
-from teseo.records import RunWriter
+from teseo.analysis.free_space import field_points, start_room
+from teseo.analysis.plots import plot_policy_field, plot_run
+from teseo.analysis.run_folder import RunWriter
+from teseo.experiment.plan import clearance_function
 
 
 def _trial(t: int, phase: str, path: float, collisions: int, reached: bool = True) -> dict:
@@ -87,7 +87,7 @@ def test_the_field_covers_the_office_and_the_first_part_of_the_corridor_only():
 
 
 def test_plot_command_redraws_a_run(synthetic_run, capsys):
-    from teseo.plots import main
+    from teseo.analysis.plots import main
 
     assert main([str(synthetic_run), "--no-policy"]) == 0
     assert "learning_curve.png" in capsys.readouterr().out
@@ -97,7 +97,7 @@ def test_plot_command_redraws_a_run(synthetic_run, capsys):
 def test_count_axes_are_whole_numbers_from_zero_even_with_no_collision():
     import matplotlib.pyplot as plt
 
-    from teseo.plots import learning_curve_figure
+    from teseo.analysis.plots import learning_curve_figure
 
     for hits in (0, 3):
         fig = learning_curve_figure([{**_trial(t, "learn", 12.0, hits), "emergency_stops": 0} for t in (1, 2)])
@@ -109,13 +109,13 @@ def test_count_axes_are_whole_numbers_from_zero_even_with_no_collision():
 
 
 def test_plurals():
-    from teseo.plots import plural
+    from teseo.analysis.plots import plural
 
     assert [plural(n, "trial") for n in (0, 1, 2)] == ["0 trials", "1 trial", "2 trials"]
 
 
 def test_plot_on_a_folder_that_is_not_a_run_is_one_line_and_exit_2(tmp_path, capsys):
-    from teseo.plots import main
+    from teseo.analysis.plots import main
 
     assert main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
@@ -126,7 +126,7 @@ def test_importing_the_plots_leaves_the_backend_alone(subprocess_env):
     import subprocess
     import sys
 
-    probe = ("import matplotlib; matplotlib.use('svg'); import teseo.plots, services.simulator.plot_world; "
+    probe = ("import matplotlib; matplotlib.use('svg'); import teseo.analysis.plots, teseo.analysis.world_plot; "
              "import matplotlib.pyplot as plt; print(matplotlib.get_backend())")
     env = {k: v for k, v in subprocess_env.items() if k != "MPLBACKEND"}
     done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=60,

@@ -194,7 +194,7 @@ def _round_trip(bus_or_system, trial: int = 1) -> LearnerEvent:
 
 
 def test_system_in_processes_starts_each_service_as_a_process_and_stops_them_all(child_env):
-    from teseo.launch import System
+    from teseo.experiment.launch import System
 
     specs = ("echo=test_processes:build_echo", "other=test_processes:build_echo")
     with System(ServiceOptions(robot="r1"), services=specs, env=child_env) as system:
@@ -210,7 +210,7 @@ def test_system_in_processes_starts_each_service_as_a_process_and_stops_them_all
 
 
 def test_system_respawns_a_killed_service_process(child_env):
-    from teseo.launch import System
+    from teseo.experiment.launch import System
 
     with System(ServiceOptions(robot="r1"), services=("echo=test_processes:build_echo",), env=child_env) as system:
         system.wait_alive(timeout=30)
@@ -228,7 +228,7 @@ def test_system_respawns_a_killed_service_process(child_env):
 
 
 def test_wait_alive_fails_early_naming_the_service_that_died(child_env):
-    from teseo.launch import System
+    from teseo.experiment.launch import System
 
     specs = ("echo=test_processes:build_echo", "broken=test_processes:build_broken")
     with System(ServiceOptions(robot="r1"), services=specs, env=child_env, respawn=False) as system, \
@@ -237,7 +237,7 @@ def test_wait_alive_fails_early_naming_the_service_that_died(child_env):
 
 
 def test_system_in_process_shares_one_session_and_gets_the_same_answers():
-    from teseo.launch import System
+    from teseo.experiment.launch import System
 
     specs = ("echo=test_processes:build_echo", "other=test_processes:build_echo")
     with System(ServiceOptions(robot="r7"), inproc=True, services=specs) as system:
@@ -253,7 +253,7 @@ def test_system_in_process_shares_one_session_and_gets_the_same_answers():
 
 
 def test_wait_alive_names_the_missing_services():
-    from teseo.launch import System
+    from teseo.experiment.launch import System
 
     specs = ("echo=test_processes:build_echo", "mute=test_processes:build_mute")
     with System(ServiceOptions(), inproc=True, services=specs) as system, \

@@ -7,8 +7,8 @@ import logging
 
 from test_experiment import _spec, _trial
 
-from teseo.experiment import TRIAL_TABLE, Progress, trial_line
-from teseo.trial_runner import TrialBook
+from teseo.experiment.book import TrialBook
+from teseo.experiment.plan import TRIAL_TABLE, Progress, trial_line
 
 
 class Terminal(io.StringIO):

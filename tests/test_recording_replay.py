@@ -18,15 +18,9 @@ from services.learner.node import build as build_learner
 from services.options import ServiceOptions
 from services.safety.node import build as build_safety
 from services.sensing.node import build as build_sensing
-from teseo.experiment import ExperimentConfig, run
-from teseo.recording import (
-    RECORDING_NAME,
-    RecordedMessage,
-    read_recording,
-    replay,
-    replay_messages,
-    wait_for_services,
-)
+from teseo.experiment.plan import ExperimentConfig, run
+from teseo.tools.recorder import RECORDING_NAME
+from teseo.tools.playback import RecordedMessage, read_recording, replay, replay_messages, wait_for_services
 from tests.helpers import wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -174,7 +168,7 @@ def test_replay_under_another_robot_rewrites_keys_and_headers_and_keeps_everythi
     assert stats.messages == len(originals) == len(received) > 0
     assert {k for k, _ in received} == {f"teseo/r9/{m.name}" for m in originals}
     assert all(m.name.startswith("body/") for m in originals)
-    for (key, payload), original in zip(received, originals):
+    for (key, payload), original in zip(received, originals, strict=False):
         msg = RecordedMessage(key, "r9", original.name, 0, 0, payload, original.model).decode()
         assert msg.header.robot == "r9"
         want = original.decode().model_dump()

@@ -13,9 +13,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from services.options import ServiceOptions
 from services.robot import NOMAD
-from teseo.experiment import ExperimentConfig, run
-from teseo.recording import RECORDING_NAME, describe, read_recording
-from teseo.ros2_export import export_ros2
+from teseo.experiment.plan import ExperimentConfig, run
+from teseo.tools.recorder import RECORDING_NAME
+from teseo.tools.playback import describe, read_recording
+from teseo.tools.ros2_export import export_ros2
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -63,7 +64,7 @@ def test_ranges_are_metres_from_the_turret_s_origin_angles_radians_frames_rep_10
     sent = [m.decode() for m in read_recording(recording, topics=["body/scan"])]
     sonar = [msg for topic, _, msg in messages if topic == f"/{R}/sonar"]
     ir = [msg for topic, _, msg in messages if topic == f"/{R}/ir"]
-    for laser, scan, infra in zip(sonar, sent, ir):
+    for laser, scan, infra in zip(sonar, sent, ir, strict=False):
         assert laser.header.frame_id == "turret" and len(laser.ranges) == 16
         assert list(laser.ranges) == pytest.approx([r + NOMAD.radius_m for r in scan.sonar_m], abs=1e-6)
         assert list(infra.ranges) == pytest.approx([r + NOMAD.radius_m for r in scan.ir_m], abs=1e-6)
@@ -71,7 +72,7 @@ def test_ranges_are_metres_from_the_turret_s_origin_angles_radians_frames_rep_10
         assert laser.angle_max == pytest.approx(math.radians(337.5)) and laser.angle_min == 0.0
         assert laser.range_max == pytest.approx(6.5 + NOMAD.radius_m)
     odom = [msg for topic, _, msg in messages if topic == f"/{R}/odom"]
-    for o, scan in zip(odom, sent):
+    for o, scan in zip(odom, sent, strict=False):
         assert (o.header.frame_id, o.child_frame_id) == ("odom", "base_link")
         q = o.pose.pose.orientation
         assert 2 * math.atan2(q.z, q.w) == pytest.approx(math.radians(scan.odom.theta_deg), abs=1e-9)

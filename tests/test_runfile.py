@@ -7,7 +7,7 @@ import json
 import pytest
 
 from teseo.cli import build_parser, main
-from teseo.runfile import RunFileError, file_argv
+from teseo.experiment.runfile import RunFileError, file_argv
 
 RUN_TOML = """
 trials = 2

@@ -7,8 +7,8 @@ import pytest
 
 from schemas import Point2D, Pose2D
 from services.sensing.core import encode
-from services.sensing.stats import corridor_poses, situation_distances
 from services.sensing.synthetic import corridor_world, synthetic_scan
+from teseo.analysis.sensing_stats import corridor_poses, situation_distances
 
 
 def test_synthetic_scan_in_the_corridor_reads_the_walls():

@@ -193,7 +193,7 @@ def test_the_same_seed_and_commands_give_bit_identical_scans_and_poses():
     assert poses_a == poses_b
     assert all(np.array_equal(a, b) for a, b in zip(scans_a, scans_b, strict=True))
     scans_c, _ = _run(8)
-    assert not all(np.array_equal(a, b) for a, b in zip(scans_a, scans_c))
+    assert not all(np.array_equal(a, b) for a, b in zip(scans_a, scans_c, strict=False))
 
 
 def test_a_reset_seed_replays_the_noise_and_a_missing_seed_depends_only_on_the_trial():

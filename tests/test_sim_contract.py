@@ -20,7 +20,7 @@ from services.simulator.contract import (
 )
 from services.simulator.geometry import ray_distances, visibility
 from services.simulator.world import load_world, parse_world, primitives
-from teseo.conformance import expected_ranges, wall_spot
+from teseo.tools.body_conformance import expected_ranges, wall_spot
 
 
 def test_importing_the_contract_or_the_reference_bridge_loads_no_pybullet(subprocess_env):

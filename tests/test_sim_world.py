@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from services.simulator.cli import oracle_main, worlds_main
+from services.simulator.listing import oracle_main, worlds_main
 from services.simulator.oracle import oracle_length_m, straight_length_m
 from services.simulator.world import WorldError, bundled_worlds, load_world, parse_world
 

@@ -11,8 +11,9 @@ import pytest
 
 from services.options import ServiceOptions
 from services.simulator.world import WORLDS_DIR
-from teseo import suite
+from teseo.analysis import suite_tables
 from teseo.cli import main
+from teseo.experiment import suite_runner
 
 WORLD = "office_corridor"
 SMALL = ["--world", WORLD, "--trials", "2", "--max-steps", "60"]  # 4 trials of 60 steps: ~1 s
@@ -49,7 +50,7 @@ def test_two_workers_give_the_same_rows(serial, tmp_path, capsys):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["complete"] and summary["arguments"]["workers"] == 2 and summary["rows"] == 4
     rows = [json.loads(line) for line in serial.splitlines()]
-    assert summary["worlds"][WORLD] == {"source": WORLD, "max_steps": 60, **suite.world_summary(rows)}
+    assert summary["worlds"][WORLD] == {"source": WORLD, "max_steps": 60, **suite_tables.world_summary(rows)}
 
 
 def test_dask_gives_the_same_rows(serial, tmp_path):
@@ -116,13 +117,13 @@ def test_a_folder_of_worlds_and_a_name_met_twice(tmp_path):
     data = json.loads((WORLDS_DIR / f"{WORLD}.json").read_text())
     for name in ("b_world", "a_world"):
         (folder / f"{name}.json").write_text(json.dumps({**data, "name": name}))
-    resolved = suite.resolve_worlds([str(folder), "tuning_room"])
+    resolved = suite_runner.resolve_worlds([str(folder), "tuning_room"])
     assert [w.name for _, w in resolved] == ["a_world", "b_world", "tuning_room"]  # a folder's files sorted
     shutil.copy(folder / "a_world.json", folder / "c_copy.json")
-    with pytest.raises(suite.SuiteError, match="two worlds named 'a_world'"):
-        suite.resolve_worlds([str(folder)])
-    with pytest.raises(suite.SuiteError, match="holds no"):
-        suite.resolve_worlds([str(tmp_path / "worlds" / "..")])
+    with pytest.raises(suite_runner.SuiteError, match="two worlds named 'a_world'"):
+        suite_runner.resolve_worlds([str(folder)])
+    with pytest.raises(suite_runner.SuiteError, match="holds no"):
+        suite_runner.resolve_worlds([str(tmp_path / "worlds" / "..")])
 
 
 def test_a_baseline_runs_the_same_way(tmp_path):
@@ -149,7 +150,7 @@ def test_world_summary_of_hand_made_rows():
         # seed 2: trial 5 not reached (not good), long paths
         *[_row(2, t, p, reached=t != 5, reflex=0) for t, p in enumerate([30.0, 40.0, 13.0, 12.0, 50.0], 1)],
     ]
-    s = suite.world_summary(reversed(rows))  # any order
+    s = suite_tables.world_summary(reversed(rows))  # any order
     assert s["seeds"] == 3 and s["trials"] == 15 and s["reached_trials"] == 14
     assert s["reached"] == pytest.approx(14 / 15)
     assert s["trial1_median"] == pytest.approx(2.0)  # trial 1: 2.0, 1.4, 3.0
@@ -159,12 +160,12 @@ def test_world_summary_of_hand_made_rows():
     assert s["reflex_share"] == pytest.approx(0.5)  # per seed: 0.5, 1.0, 0.0
     assert s["oracle_length_m"] == 10.0
     # a bar of 1.10x: seed 0's 11.5 m fails it
-    assert suite.world_summary(rows, good_ratio=1.10)["good_seeds"] == 0
+    assert suite_tables.world_summary(rows, good_ratio=1.10)["good_seeds"] == 0
 
 
 def test_table_is_aligned_one_line_per_world():
     rows = [_row(0, 1, 12.0), {**_row(0, 1, 10.0), "world": "a_much_longer_name"}]
-    text = suite.table(suite.summaries(rows))
+    text = suite_tables.table(suite_tables.summaries(rows))
     lines = text.splitlines()
     assert len(lines) == 3 and len({len(line) for line in lines}) == 1
     assert lines[1].split() == ["w", "1", "100%", "(1/1)", "1.20x", "1.20x", "0/1", "0", "0.50",
@@ -176,28 +177,28 @@ def test_a_step_limit_trial_whose_believed_goal_lies_beyond_a_wall_is_a_phantom_
 
     world = load_world("office_corridor")
     row = {"reached": False, "failure": "step_limit", "final_xy": [8.6, 5.2], "believed_goal_world": [8.6, 6.5]}
-    assert suite.failure_cause(row, world) == "phantom_goal"  # north of the corridor's north wall
-    assert suite.failure_cause({**row, "believed_goal_world": [8.0, 4.9]}, world) == "step_limit"
-    assert suite.failure_cause({**row, "failure": "false_arrival"}, world) == "false_arrival"
-    assert suite.failure_cause({"reached": True, "failure": ""}, world) == ""
+    assert suite_runner.failure_cause(row, world) == "phantom_goal"  # north of the corridor's north wall
+    assert suite_runner.failure_cause({**row, "believed_goal_world": [8.0, 4.9]}, world) == "step_limit"
+    assert suite_runner.failure_cause({**row, "failure": "false_arrival"}, world) == "false_arrival"
+    assert suite_runner.failure_cause({"reached": True, "failure": ""}, world) == ""
 
 
 def test_parse_seeds():
-    assert suite.parse_seeds("0-3") == [0, 1, 2, 3]
-    assert suite.parse_seeds("7") == [7]
-    assert suite.parse_seeds("0-2,9,1") == [0, 1, 2, 9]
+    assert suite_runner.parse_seeds("0-3") == [0, 1, 2, 3]
+    assert suite_runner.parse_seeds("7") == [7]
+    assert suite_runner.parse_seeds("0-2,9,1") == [0, 1, 2, 9]
     for bad in ("", "-1", "3-1", "x", "1-2-3"):
         with pytest.raises(ValueError):
-            suite.parse_seeds(bad)
+            suite_runner.parse_seeds(bad)
 
 
 def test_default_max_steps_is_teseo_runs():
     from services.simulator.oracle import step_limit
     from services.simulator.world import load_world
-    from teseo.experiment import ExperimentConfig, plan_trials
+    from teseo.experiment.plan import ExperimentConfig, plan_trials
 
     world = load_world("side_door")  # oracle 13.9 m: 10 x its steps is more than the 400 floor
-    assert suite.default_max_steps(world) == step_limit(world) == 546
+    assert suite_runner.default_max_steps(world) == step_limit(world) == 546
     assert ExperimentConfig().max_steps is None  # teseo run: the same per world
     assert plan_trials(ExperimentConfig(trials=1, options=ServiceOptions(world="side_door")))[0].max_steps == 546
 

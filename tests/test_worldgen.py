@@ -26,7 +26,7 @@ def _door_posts(world) -> list[tuple]:
     """The door-frame posts of each doorway: the invisible posts, two by two (door_wall writes them so)."""
     posts = [p for p in world.posts if not (p.sonar_visible or p.ir_visible)]
     assert len(posts) % 2 == 0
-    pairs = list(zip(posts[0::2], posts[1::2]))
+    pairs = list(zip(posts[0::2], posts[1::2], strict=False))
     for a, b in pairs:  # the two of a doorway, 1.1 - 2 x 0.125 m apart
         assert math.dist(a.center, b.center) == pytest.approx(worldgen.DOOR_M - 2 * worldgen.POST_INSET_M, abs=2e-3)
     return pairs

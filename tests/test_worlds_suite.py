@@ -10,7 +10,7 @@ import pytest
 from shapely.geometry import LineString
 
 from services.robot import NOMAD
-from services.simulator.cli import oracle_main, worlds_main
+from services.simulator.listing import oracle_main, worlds_main
 from services.simulator.oracle import inflated_obstacles, inflation_radius, oracle_length_m, straight_length_m
 from services.simulator.suites import OFFICE_WORLDS, SUITES, TRAINING_SUITE, suite_of
 from services.simulator.world import bundled_worlds, load_world
@@ -47,7 +47,7 @@ def test_every_suite_world_loads_is_solvable_and_needs_more_than_the_straight_li
 def test_every_doorway_of_a_suite_world_lets_the_robot_and_its_safety_margin_through(name):
     posts = [p for p in load_world(name).posts if not (p.sonar_visible or p.ir_visible)]
     assert len(posts) % 2 == 0  # door-frame posts come in pairs, one pair per doorway, listed together
-    for a, b in zip(posts[0::2], posts[1::2]):
+    for a, b in zip(posts[0::2], posts[1::2], strict=False):
         assert math.dist(a.center, b.center) < 1.1
         assert math.dist(a.center, b.center) - a.radius - b.radius >= 2 * inflation_radius()
 
@@ -88,7 +88,7 @@ def test_teseo_worlds_prints_an_aligned_table_and_json_with_json(capsys, listed)
     assert lines[0].split()[:6] == ["world", "suite", "straight", "m", "oracle", "m"]
     assert len(lines) == 1 + len(listed)
     oracle_end = lines[0].index("oracle m") + len("oracle m")
-    for line, row in zip(lines[1:], listed):
+    for line, row in zip(lines[1:], listed, strict=False):
         assert line.split()[0] == row["name"]
         assert line.split()[1] == (row["suite"] or "-")
         assert line[:oracle_end].endswith(f"{row['oracle_length_m']:.2f}")  # right-aligned under its header

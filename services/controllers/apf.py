@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas import Reinforcement, Situation
-from services.controllers.base import DEFAULT_SENSING, RANGE_ANGLES_DEG, direction, free_ranges
+from services.controllers.controller import DEFAULT_SENSING, RANGE_ANGLES_DEG, direction, free_ranges
 from services.sensing.core import SensingConfig
 
 

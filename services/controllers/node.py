@@ -16,7 +16,8 @@ from __future__ import annotations
 from runtime.bus import Bus
 from schemas import Action, Empty, LearnerEvent, LearnerSnapshot, Reinforcement, Situation, TrialControl
 from schemas import topics as T
-from services.controllers.base import Controller, make_controller
+from services.controllers import make_controller
+from services.controllers.controller import Controller
 from services.options import ServiceOptions
 from services.sensing.core import SensingConfig
 from services.step_node import StepNode

@@ -38,7 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas import Reinforcement, Situation
-from services.controllers.base import DEFAULT_SENSING, RANGE_ANGLES_DEG, direction, free_ranges, travel_deg
+from services.controllers.controller import (
+    DEFAULT_SENSING,
+    RANGE_ANGLES_DEG,
+    direction,
+    free_ranges,
+    travel_deg,
+)
 from services.robot import NOMAD, wrap_deg
 from services.sensing.core import SensingConfig
 
@@ -175,7 +181,8 @@ def valleys(blocked: np.ndarray) -> list[tuple[int, int]]:
     if free.all():
         return [(0, n)]
     start = int(np.flatnonzero(~free)[0])  # rotate so that the scan starts on a blocked sector
-    runs, first, length = [], None, 0
+    runs: list[tuple[int, int]] = []
+    first, length = 0, 0  # the current run's first sector, read only once the run has a length
     for step in range(1, n + 1):
         k = (start + step) % n
         if free[k]:

@@ -104,8 +104,10 @@ class BeliefTrack:
 
     def judge(self, *, believed_reached: bool, ended: str) -> dict:
         truth, belief = self.true_pose, self.believed_pose
-        phantom = (believed_goal_in_world(truth, belief, self.believed_goal)
-                   if truth is not None and belief is not None else None)
+        phantom = None
+        if truth is not None and belief is not None:
+            assert self.believed_goal is not None  # add() sets it with the believed pose
+            phantom = believed_goal_in_world(truth, belief, self.believed_goal)
         return judge_trial(goal=self.goal, tolerance_m=self.tolerance_m, believed_reached=believed_reached,
                            ended=ended, true_xy=truth[:2] if truth else None,
                            believed_xy=belief[:2] if belief else None,

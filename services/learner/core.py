@@ -333,12 +333,14 @@ class Learner:
     def _follow(self, x: np.ndarray, obs: Observation) -> int | None:
         """[ours] The boundary follower's direction for this step, or None (services/learner/boundary.py)."""
         trial = self._trial
-        if not trial.boundary.watch(obs.goal_distance_m, obs.odom[:2]):
+        boundary = trial.boundary
+        assert boundary is not None  # _new_trial gives every trial its follower
+        if not boundary.watch(obs.goal_distance_m, obs.odom[:2]):
             return None  # the others lead: what the follower would sense is not needed
         allowed = ~self._unsafe(x, obs, remembered=True)
         if self.config.reflex.collision_memory and trial.collided_direction is not None:
             allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
-        return trial.boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg,
+        return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg,
                                         obs.goal_distance_m, obs.odom[:2], trial.goal_turn)
 
     def _reflex_direction(self, x: np.ndarray, obs: Observation, unsafe: np.ndarray | None = None) -> int:
@@ -502,6 +504,7 @@ class Learner:
         if delta >= cfg.k_z and not (collided and cfg.collision_is_bad):  # VI.B performing within expectations
             result.opportunity = "within_expectations"
             # exemplars allocated since the decision (VI.A of the next step) had no activation then
+            assert p.a is not None  # a network step of a module keeps its activations (_network_action)
             a = p.a = np.pad(p.a, (0, net.n_exemplars - len(p.a)))
             net.tune(j, p.x, a)  # (i) eq. 4
             alpha = cfg.alpha_reward if delta > 0.0 else cfg.alpha_penalty
@@ -545,6 +548,7 @@ class Learner:
         if new_pa == old_pa and p.pa == old_pa:
             return
         net.pa[j] = new_pa
+        assert p.a is not None  # _learn padded it before rewarding the step
         self._shift_mu(j, p.a, wrap_deg((p.pa - new_pa) * cfg.direction_step_deg) / cfg.s_max_deg)
 
     def _shift_mu(self, j: int, a: np.ndarray, shift_u: float) -> None:
@@ -599,7 +603,7 @@ class Learner:
         targets = shortcut_directions(points, np.array([s[4] for s in steps]), free, NOMAD.step_m,
                                       cfg.shortcut_horizon_steps, cfg.shortcut_min_saving, echoes,
                                       NOMAD.radius_m + cfg.reflex.margin_m)
-        for (j, x, *_), target in zip(steps, targets):
+        for (j, x, *_), target in zip(steps, targets, strict=True):
             if target is not None:
                 self._turn_toward(j, x, target)
 

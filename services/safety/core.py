@@ -16,6 +16,7 @@ progress makes the state ``stopped``.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal, cast
 
 from schemas import (
     Action,
@@ -47,14 +48,19 @@ class SafetyCore:
         self.failsafe = FailSafe(self.config)
 
     # -- state messages --------------------------------------------------------------
+    def _message(self, state: State) -> SafetyState:
+        trial, step = self.failsafe.current
+        # FailSafe.state's first item is always one of SafetyState's three names
+        name = cast(Literal["ok", "stopped", "learner_lost"], state[0])
+        return SafetyState(header=self.header(trial or 0, step or 0), state=name, detail=state[1])
+
     def _state(self, state: State | None) -> list[Out]:
         if state is None:
             return []
-        trial, step = self.failsafe.current
-        return [SafetyState(header=self.header(trial or 0, step or 0), state=state[0], detail=state[1])]
+        return [self._message(state)]
 
     def initial_state(self) -> SafetyState:
-        return self._state(self.failsafe.initial())[0]
+        return self._message(self.failsafe.initial())
 
     # -- the command chain -----------------------------------------------------------
     def _retry(self) -> list[Out]:

@@ -117,6 +117,7 @@ class CommandGate:
         latest = None if self.situation is None else self.situation.header.step
         if n != latest:
             return Drop("wrong_step", f"action {n}, latest situation {latest}")
+        assert self.situation is not None  # n == latest: the action answers the latest situation
         if self.motion is not None:
             return Drop("busy", f"action {n} while motion {self.motion} is in progress")
         if not learner_alive:

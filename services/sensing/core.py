@@ -245,6 +245,7 @@ class SensingCore:
         return None
 
     def _code(self, scan: Scan, reading: BeaconReading | None) -> Situation:
+        assert self.goal is not None  # _check passed: the trial's start set its goal
         if reading is not None and reading.detected:
             self.goal = beacon_goal(scan.odom, reading, self.goal)
         t, n = scan.header.trial, scan.header.step

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.robot import wrap_deg
-from services.simulator.geometry import ray_distances
-from services.simulator.world import Primitives, World
+from services.simulator.geometry import Primitives, ray_distances
+from services.simulator.world import World
 
 
 @dataclass(frozen=True)

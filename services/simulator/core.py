@@ -98,6 +98,7 @@ class Body:
         self._cone0 = np.column_stack([np.cos(cone), np.sin(cone)])  # every sonar ray, sensor-major
         self._cone_sensor = np.repeat(np.arange(len(ranger)), len(offsets))
         self._ranges_key: tuple | None = None
+        self._ranges: tuple[np.ndarray, np.ndarray]  # the true ranges at _ranges_key, once it is set
         self._bumper_deg = NOMAD.bumper_angles_deg
         self._beacon_noise = BeaconNoise(c.beacon_bearing_noise_deg, c.beacon_range_noise, c.beacon_miss_p,
                                          c.beacon_measures_range)
@@ -174,10 +175,11 @@ class Body:
         d = self.goal - self.odom[:2]
         if math.hypot(d[0], d[1]) < 1e-9:
             return fallback
-        return wrap_deg(math.degrees(math.atan2(d[1], d[0])))
+        return float(wrap_deg(math.degrees(math.atan2(d[1], d[0]))))  # a float in, a float out
 
     def _sync_scene(self, trail: bool = False) -> None:
-        self.scene.set_robot_pose(*self.truth, trail=trail)
+        x, y, theta = self.truth
+        self.scene.set_robot_pose(x, y, theta, trail=trail)
 
     # -- sensing --------------------------------------------------------------------------------
     def _true_ranges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -293,7 +295,7 @@ class Body:
         if rate is not None:
             limit = rate * self._sub_len / self.config.speed_mps
             delta = max(-limit, min(limit, delta))
-        self.turret_deg = wrap_deg(self.turret_deg + delta)
+        self.turret_deg = float(wrap_deg(self.turret_deg + delta))  # a float in, a float out
 
     def substep(self) -> Reading:
         """Translate one sub-step (stopping at a contact), turn the turret to the goal, scan."""

@@ -8,9 +8,37 @@ that pybullet's own ``getClosestPoints`` agrees at the contact poses.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from services.simulator.world import Primitives
+
+@dataclass(frozen=True)
+class Primitives:
+    """The world as 2-D primitives for the contact model: rectangles (walls, boxes) and circles (posts).
+
+    ``*_owner`` index into :meth:`World.obstacles`. The rectangles' edges are
+    precomputed as segments, since the disc sweep works on edges.
+    """
+
+    rects: np.ndarray  # (R, 4, 2) corners, counter-clockwise
+    rect_owner: np.ndarray  # (R,)
+    circ_c: np.ndarray  # (C, 2)
+    circ_r: np.ndarray  # (C,)
+    circ_owner: np.ndarray  # (C,)
+
+    @property
+    def seg_a(self) -> np.ndarray:
+        return self.rects.reshape(-1, 2)
+
+    @property
+    def seg_b(self) -> np.ndarray:
+        return np.roll(self.rects, -1, axis=1).reshape(-1, 2)
+
+    @property
+    def seg_owner(self) -> np.ndarray:
+        return np.repeat(self.rect_owner, 4)
+
 
 _TOUCH = 1e-9  # metres: a gap below this counts as touching (float noise at a contact pose)
 

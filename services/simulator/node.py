@@ -61,7 +61,7 @@ from services.simulator.contract import (
     verdict_rejection,
 )
 from services.simulator.core import Body, Reading, trial_seed
-from services.simulator.messages import beacon_message, report_message, scan_message, truth_message
+from services.simulator.readings import beacon_message, report_message, scan_message, truth_message
 from services.simulator.world import WorldError, load_world
 
 

@@ -108,7 +108,7 @@ def oracle_path(world: World, radius: float | None = None) -> list[tuple[float, 
     i, j = i[free], j[free]
     w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
     adjacency: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-    for a, b, d in zip(i.tolist(), j.tolist(), w.tolist()):
+    for a, b, d in zip(i.tolist(), j.tolist(), w.tolist(), strict=True):
         adjacency[a].append((b, d))
         adjacency[b].append((a, d))
     dist = [math.inf] * n

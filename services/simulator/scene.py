@@ -141,7 +141,7 @@ class Scene:
         end = start.copy()
         end[:, :2] += directions * length
         ids, _, frac, _, normals = zip(*pb.rayTestBatch(start, end, numThreads=1, collisionFilterMask=mask,
-                                                        physicsClientId=self.cid))
+                                                        physicsClientId=self.cid), strict=False)
         ids = np.array(ids)
         dist = np.array(frac) * length
         dist[ids < 0] = np.inf

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -25,6 +24,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from services.robot import NOMAD
+from services.simulator.geometry import Primitives, clearance
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 
@@ -133,33 +133,6 @@ def wall_rectangle(wall: Wall) -> tuple[tuple[float, float], tuple[float, float]
     return ((ax + bx) / 2.0, (ay + by) / 2.0), (length, wall.thickness), math.degrees(math.atan2(by - ay, bx - ax))
 
 
-@dataclass(frozen=True)
-class Primitives:
-    """The world as 2-D primitives for the contact model: rectangles (walls, boxes) and circles (posts).
-
-    ``*_owner`` index into :meth:`World.obstacles`. The rectangles' edges are
-    precomputed as segments, since the disc sweep works on edges.
-    """
-
-    rects: np.ndarray  # (R, 4, 2) corners, counter-clockwise
-    rect_owner: np.ndarray  # (R,)
-    circ_c: np.ndarray  # (C, 2)
-    circ_r: np.ndarray  # (C,)
-    circ_owner: np.ndarray  # (C,)
-
-    @property
-    def seg_a(self) -> np.ndarray:
-        return self.rects.reshape(-1, 2)
-
-    @property
-    def seg_b(self) -> np.ndarray:
-        return np.roll(self.rects, -1, axis=1).reshape(-1, 2)
-
-    @property
-    def seg_owner(self) -> np.ndarray:
-        return np.repeat(self.rect_owner, 4)
-
-
 def obstacle_corners(obstacle: Wall | Box) -> np.ndarray:
     if isinstance(obstacle, Wall):
         return rectangle_corners(*wall_rectangle(obstacle))
@@ -195,8 +168,6 @@ def _check_geometry(world: World, source: str) -> None:
     for i, wall in enumerate(world.walls):
         if math.hypot(wall.b[0] - wall.a[0], wall.b[1] - wall.a[1]) < 1e-9:
             raise WorldError(source, f"walls[{i}]", "a and b coincide (a wall needs a length)")
-    from services.simulator.geometry import clearance  # local import: geometry imports this module
-
     prims = primitives(world)
     names = [name for name, _ in world.obstacles()]
     gap, owner = clearance(prims, np.array([world.start.x, world.start.y]), NOMAD.radius_m)

@@ -282,7 +282,7 @@ def _place_clutter(rng: np.random.Generator, plan: _Plan, room: int, n_boxes: in
                 continue
             if any(math.dist(c, q) < r + reach + 0.1 for q, r in placed):
                 continue
-            if pillar:
+            if size is None:  # a pillar
                 plan.pillars.append({"center": list(c), "radius": reach})
             else:
                 plan.boxes.append({"center": list(c), "size": list(size), "yaw_deg": yaw})

@@ -1,8 +1,8 @@
 """``teseo export``: a recording in another tool's format.
 
-    teseo export ros2 RECORDING.mcap OUT_DIR     a ROS 2 bag (MCAP storage, CDR), teseo.ros2_export
+    teseo export ros2 RECORDING.mcap OUT_DIR     a ROS 2 bag (MCAP storage, CDR), teseo.tools.ros2_export
 
-The logic lives in :mod:`teseo.ros2_export`; this module declares the flags and reports (docs/recording.md).
+The logic lives in :mod:`teseo.tools.ros2_export`; this module declares the flags and reports (docs/recording.md).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_export_ros2(args: argparse.Namespace) -> int:
-    from teseo.ros2_export import ExportError, export_ros2
+    from teseo.tools.ros2_export import ExportError, export_ros2
 
     try:
         counts = export_ros2(args.recording, args.out)

@@ -4,7 +4,7 @@
                 [--set KEY=VALUE ...] [--controller teseo|reflexes|apf|vfh] [--noise-scale X]
                 [--dask ADDRESS] [--force | --resume]
 
-The logic lives in :mod:`teseo.suite`; this module declares the flags and reports (docs/running.md).
+The logic lives in :mod:`teseo.experiment.suite_runner`; this module declares the flags and reports (docs/running.md).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import time
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the library is imported inside the command: --help needs none of it
-    from teseo.suite import Plan, SuiteDir
+    from teseo.experiment.suite_runner import Plan, SuiteDir
 
 
 def add_parser(sub) -> None:
@@ -58,18 +58,18 @@ def _error(message: str) -> int:
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
-    from teseo import suite
+    from teseo.experiment import suite_runner
 
     try:
-        plan = suite.plan(args.world, args.seeds, args.trials, max_steps=args.max_steps,
+        plan = suite_runner.plan(args.world, args.seeds, args.trials, max_steps=args.max_steps,
                           controller=args.controller, noise_scale=args.noise_scale, settings=args.settings)
         if args.workers < 1:
-            raise suite.SuiteError(f"--workers {args.workers}: at least 1")
-        out = suite.SuiteDir(args.out)
+            raise suite_runner.SuiteError(f"--workers {args.workers}: at least 1")
+        out = suite_runner.SuiteDir(args.out)
         out.check(force=args.force, resume=args.resume)
         kept = out.done(plan) if args.resume else {}
-        client = suite.connect_dask(args.dask) if args.dask is not None else None  # reachable, before DIR
-    except suite.SuiteError as exc:
+        client = suite_runner.connect_dask(args.dask) if args.dask is not None else None  # reachable, before DIR
+    except suite_runner.SuiteError as exc:
         return _error(str(exc))
     try:
         return _run(args, plan, out, kept, client)
@@ -80,7 +80,8 @@ def cmd_suite(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, plan: Plan, out: SuiteDir, kept: dict, client: Any) -> int:
     """The checked suite: run what is missing, write, report."""
-    from teseo import suite
+    from teseo.analysis import suite_tables
+    from teseo.experiment import suite_runner
 
     arguments = {"world": args.world, "seeds": args.seeds, "trials": args.trials, "out": args.out,
                  "workers": args.workers, "max_steps": args.max_steps, "set": args.settings,
@@ -99,7 +100,7 @@ def _run(args: argparse.Namespace, plan: Plan, out: SuiteDir, kept: dict, client
 
     start = time.perf_counter()
     try:
-        suite.execute(jobs, done, workers=args.workers, dask=client)
+        suite_runner.execute(jobs, done, workers=args.workers, dask=client)
     except KeyboardInterrupt:
         progress.close()
         print(f"teseo suite: interrupted; the finished jobs' rows are in {out.rows_path} (--resume continues)",
@@ -114,9 +115,9 @@ def _run(args: argparse.Namespace, plan: Plan, out: SuiteDir, kept: dict, client
     per_world = out.finish(plan, arguments, wall_s=time.perf_counter() - start)
     controller = {"teseo": "TESEO", "paper": "TESEO, the paper's learner"}.get(plan.controller, plan.controller)
     print(f"{controller}: {len(plan.seeds)} seeds x {plan.trials} trials per world "
-          f"(ratios: path / oracle; good seeds: each of the last {suite.LAST} trials reached, "
-          f"<= {suite.GOOD_RATIO}x, no collision)")
-    print(suite.table(per_world))
+          f"(ratios: path / oracle; good seeds: each of the last {suite_tables.LAST} trials reached, "
+          f"<= {suite_tables.GOOD_RATIO}x, no collision)")
+    print(suite_tables.table(per_world))
     print(f"rows: {out.rows_path}; summary: {out.summary_path}")
     return 0
 

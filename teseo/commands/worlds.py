@@ -73,7 +73,7 @@ def _simulator(module: str):
 
 def _list(args: argparse.Namespace) -> int:
     try:
-        rows = _simulator("cli").worlds_main()
+        rows = _simulator("listing").worlds_main()
     except (ValueError, FileNotFoundError) as exc:  # a broken world file: say which, no traceback
         print(f"teseo: {exc}", file=sys.stderr)
         return 2
@@ -94,7 +94,7 @@ def table(rows: list[dict]) -> str:
                      description if len(description) <= 60 else description[:59] + "…"))
     widths = [max(len(r[k]) for r in [header, *body]) for k in range(len(header))]
     numeric = {2, 3, 4}
-    lines = ["  ".join(c.rjust(w) if k in numeric else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))).rstrip()
+    lines = ["  ".join(c.rjust(w) if k in numeric else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths, strict=False))).rstrip()
              for r in [header, *body]]
     return "\n".join(lines)
 

@@ -1,0 +1,98 @@
+"""``teseo suite``: the learner (or a baseline) over every world × seed of a suite, without Zenoh.
+
+One **job** is one world × one seed: all its trials in order, with one learner, on
+:class:`teseo.local.LocalRobot` -- the very cores and seeds of ``teseo run --seed S``, as
+``bench/learning_results.py`` runs them. The pieces, each usable alone:
+
+* :func:`parse_seeds`, :func:`parse_setting_arg`, :func:`resolve_worlds` and :func:`plan` turn the
+  command line into a :class:`Plan` (a :class:`SuiteError` for bad input, before anything is written);
+* :func:`run_job` (picklable, top level) runs one :class:`Job` anywhere -- this process, a
+  multiprocessing worker or a Dask worker -- and returns its rows;
+* :func:`execute` runs the jobs in this process, a Pool or on a Dask scheduler, handing each job's rows
+  to a callback as it finishes;
+* :class:`SuiteDir` owns ``DIR/suite.jsonl`` (rows appended and flushed per job, sorted at the end) and
+  ``DIR/summary.json``;
+* :func:`world_summary` (pure) turns one world's rows into the table's numbers; :func:`table` prints them.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Iterable, Sequence
+
+#: the causes of a failed trial the table counts (failure_cause)
+CAUSES = ("false_arrival", "phantom_goal", "step_limit", "aborted")
+
+
+
+#: "teseo": the learner as configured (LearnerConfig()); "paper": the paper's (LearnerConfig.paper(): every
+#: mechanism of ours off); the baselines
+
+
+LAST = 3  # the table's "last trials": the issue's acceptance window
+GOOD_RATIO = 1.15  # a good seed's bar on each of its last trials (× oracle)
+# -- the per-world summary (pure) --------------------------------------------------------------------------
+def _ratio(row: dict) -> float:
+    return row["path_length_m"] / row["oracle_length_m"]
+
+
+def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GOOD_RATIO) -> dict:
+    """The table's numbers for one world's rows (any order; a row needs ``seed, trial, reached, steps,
+    path_length_m, oracle_length_m, collisions, reflex_steps``).
+
+    Ratios are path / oracle over every trial, reached or not (a step-limit trial's long path counts
+    against it). ``trial1_median``: the median over seeds of trial 1's ratio; ``last_median``: the median over
+    seeds of each seed's median ratio over its ``last`` trials; ``good_seeds``: seeds whose each of their last
+    trials is reached, <= ``good_ratio`` × oracle and collision-free; ``reflex_share``: the median over seeds
+    of reflex steps / steps in their last trials. A seed with fewer trials than ``last`` uses those it has."""
+    by_seed: dict[int, list[dict]] = {}
+    for row in rows:
+        by_seed.setdefault(row["seed"], []).append(row)
+    if not by_seed:
+        raise ValueError("no rows")
+    trials = {s: sorted(rs, key=lambda r: r["trial"]) for s, rs in sorted(by_seed.items())}
+    every = [r for rs in trials.values() for r in rs]
+    tails = {s: rs[-last:] for s, rs in trials.items()}
+    good = [s for s, tail in tails.items()
+            if all(r["reached"] and _ratio(r) <= good_ratio and r["collisions"] == 0 for r in tail)]
+    shares = [sum(r["reflex_steps"] for r in tail) / max(1, sum(r["steps"] for r in tail)) for tail in tails.values()]
+    return {
+        "seeds": len(trials),
+        "trials": len(every),
+        "reached_trials": sum(bool(r["reached"]) for r in every),
+        "reached": sum(bool(r["reached"]) for r in every) / len(every),
+        "trial1_median": statistics.median(_ratio(rs[0]) for rs in trials.values()),
+        "last_median": statistics.median(statistics.median(_ratio(r) for r in tail) for tail in tails.values()),
+        "good_seeds": len(good),
+        "good_seed_list": good,
+        "collisions": sum(r["collisions"] for r in every),
+        "last_collisions": sum(r["collisions"] for tail in tails.values() for r in tail),
+        "reflex_share": statistics.median(shares),
+        "oracle_length_m": every[0]["oracle_length_m"],
+        "failures": {cause: sum(r.get("cause", "" if r["reached"] else "step_limit") == cause for r in every)
+                     for cause in CAUSES},
+    }
+
+
+def summaries(rows: Iterable[dict], worlds: Sequence[str] | None = None) -> dict[str, dict]:
+    """:func:`world_summary` per world, in the order of ``worlds`` (default: first seen)."""
+    by_world: dict[str, list[dict]] = {name: [] for name in worlds or ()}
+    for row in rows:
+        by_world.setdefault(row["world"], []).append(row)
+    return {name: world_summary(rs) for name, rs in by_world.items() if rs}
+
+
+def table(per_world: dict[str, dict], last: int = LAST) -> str:
+    """The summaries as an aligned text table, one line per world."""
+    head = ["world", "seeds", "reached", "trial 1", f"last {last}", "good seeds", "collisions",
+            f"reflex share (last {last})", "failures: false arrival / phantom goal / step limit / aborted"]
+    lines = [[name, str(s["seeds"]), f"{100 * s['reached']:.0f}% ({s['reached_trials']}/{s['trials']})",
+              f"{s['trial1_median']:.2f}x", f"{s['last_median']:.2f}x", f"{s['good_seeds']}/{s['seeds']}",
+              str(s["collisions"]), f"{s['reflex_share']:.2f}",
+              " / ".join(str(s["failures"].get(c, 0)) for c in CAUSES)] for name, s in per_world.items()]
+    widths = [max(len(row[i]) for row in [head, *lines]) for i in range(len(head))]
+
+    def fmt(row: list[str]) -> str:  # the world's name to the left, numbers to the right
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
+
+    return "\n".join(fmt(row) for row in [head, *lines])
