@@ -1,10 +1,10 @@
 """Steps per second and the safety routine's latency, with the learner's link direct or emulated.
 
-The deployment of docs/deploy.md on loopback, every service its own OS process (teseo.attach.Deployment):
+The deployment of docs/deploy.md on loopback, every service its own OS process (teseo.experiment.attach.Deployment):
 the robot's router (mutual TLS, access control) with the simulator, sensing, safety and evaluator, and
 the learner, which reaches the router's TLS port either directly or through the link emulator
 (runtime/linkem.py: 50 ms +- 20 ms one way, optionally a 2 s outage every 15 s). The trials run from
-this process (teseo.attach.run_attached), which also watches the router's traffic:
+this process (teseo.experiment.attach.run_attached), which also watches the router's traffic:
 
 * steps/s: executed steps / wall time of the trials (barrier and reset included);
 * safety latency in the run: for every sub-step, from the body's sub-step Scan to safety's

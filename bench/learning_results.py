@@ -1,6 +1,6 @@
 """The learning curve over seeds, as ``teseo run`` would give it, with the issue's acceptance figures.
 
-Runs TESEO (the learner core) on :class:`teseo.local.LocalRobot` — the same cores and seeds as
+Runs TESEO (the learner core) on :class:`services.local_robot.LocalRobot` — the same cores and seeds as
 ``teseo run --seed S`` (``tests/test_experiment.py`` checks that a Zenoh run retraces this loop
 exactly) — for several seeds in parallel, and prints per seed the path/oracle ratio of every trial,
 then the figures of issue 6: goal reached everywhere, trial 1 >= 1.2x, trial 10 reached and <= 1.15x

@@ -1,7 +1,7 @@
 """The obstacle scenario over many seeds: does the learned robot get round a new obstacle and back?
 
 ``teseo run --scenario obstacle`` shows one seed. This runs the same three phases on
-:class:`teseo.local.LocalRobot` for each seed -- 15 learning trials on ``office_corridor``, 3 with the
+:class:`services.local_robot.LocalRobot` for each seed -- 15 learning trials on ``office_corridor``, 3 with the
 box of ``office_corridor_obstacle`` on the route, 3 without it again -- with one learner carried
 through, and prints each seed's last six trials (path / that world's oracle; ``!`` a step-limit
 trial, ``*`` a collision) and a summary.

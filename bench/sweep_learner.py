@@ -1,7 +1,7 @@
 """The learner's sensitivity to the constants the paper leaves open: k_z, k_d, sigma, the receptive fields, the metric.
 
 For each constant, a few values (everything else at the defaults of ``LearnerConfig``) run TESEO on
-:class:`teseo.local.LocalRobot` for a few seeds -- the same cores and per-trial seeds as
+:class:`services.local_robot.LocalRobot` for a few seeds -- the same cores and per-trial seeds as
 ``teseo run`` and ``bench/seed_runs.py`` -- and the learning-curve summary is printed:
 the median path/oracle ratio of trial 1, of the second half of the trials pooled and of the last
 trial; the share of second-half trials within 1.15x the oracle; the seeds whose last trial is

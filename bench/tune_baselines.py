@@ -5,7 +5,7 @@
 
 Each candidate config runs one trial from each of the tuning starts (the world's own start and three more
 poses in the same room, so that the partition, the boxes and the pillar are each met head-on) for each of
-the seeds, on :class:`teseo.local.LocalRobot` with the default sensor noise. The score of a candidate is
+the seeds, on :class:`services.local_robot.LocalRobot` with the default sensor noise. The score of a candidate is
 the task's own objective, the one TESEO learns: the mean over those runs of the evaluator's total cost
 of the trial, ``-sum(z)`` (every step costs, long steps, narrow clearance and emergency stops cost more,
 a collision costs 3), divided by the number of oracle steps of its start (so that every start weighs

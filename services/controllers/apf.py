@@ -2,7 +2,7 @@
 
 The goal attracts with a constant-magnitude force ``k_att`` along the goal vector (direction 0 in the
 situation's goal-relative frame); each of the 16 free ranges ``rho_i`` (m, from the robot's surface,
-decoded by :func:`services.controllers.base.free_ranges`) nearer than the influence distance
+decoded by :func:`services.controllers.controller.free_ranges`) nearer than the influence distance
 ``rho_0`` repels along the opposite of its direction with Khatib's magnitude::
 
     F_rep,i = eta (1 / rho_i - 1 / rho_0) / rho_i ** 2        (rho_i < rho_0, else 0)

@@ -270,7 +270,7 @@ def policy_field(learner, world, goal: tuple[float, float], points: Sequence[tup
                  seed: int = 0, noise_scale: float = 1.0, extra: dict | None = None) -> list[dict]:
     """The greedy move from each point, the robot facing the goal: one dict per point.
 
-    Each point is a fresh trial of a :class:`teseo.local.LocalRobot` reset to that pose, so
+    Each point is a fresh trial of a :class:`services.local_robot.LocalRobot` reset to that pose, so
     the situation is exactly what sensing would code there; the learner decides in greedy
     mode (pa_j + mu, or the reflex when no module classifies the situation).
     """

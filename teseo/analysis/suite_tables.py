@@ -1,7 +1,7 @@
 """``teseo suite``: the learner (or a baseline) over every world × seed of a suite, without Zenoh.
 
 One **job** is one world × one seed: all its trials in order, with one learner, on
-:class:`teseo.local.LocalRobot` -- the very cores and seeds of ``teseo run --seed S``, as
+:class:`services.local_robot.LocalRobot` -- the very cores and seeds of ``teseo run --seed S``, as
 ``bench/learning_results.py`` runs them. The pieces, each usable alone:
 
 * :func:`parse_seeds`, :func:`parse_setting_arg`, :func:`resolve_worlds` and :func:`plan` turn the

@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "suite", help="run the learner (or a baseline) over worlds × seeds without Zenoh; a table and JSONL rows",
         description="One job per world × seed: all its trials in order with one learner, on the same cores and "
-                    "seeds as `teseo run --seed S` (teseo.local.LocalRobot). Writes DIR/suite.jsonl (a row per "
+                    "seeds as `teseo run --seed S` (services.local_robot.LocalRobot). Writes DIR/suite.jsonl (a row per "
                     "trial, flushed per job) and DIR/summary.json, and prints a table per world.")
     p.add_argument("--world", action="append", required=True, metavar="W",
                    help="a bundled world name, a world JSON file, or a folder of them (repeatable)")

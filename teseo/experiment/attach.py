@@ -1,11 +1,11 @@
 """Trials against services that are already running, and the two-host deployment brought up for tests.
 
-``teseo run`` starts its own services around an embedded router (teseo.launch.System). On a real
+``teseo run`` starts its own services around an embedded router (teseo.experiment.launch.System). On a real
 deployment (docs/deploy.md) the services run where they belong: the router and the onboard services on
 the robot, the learner on the base station. This module
 
 * runs the experiment's trials from a session attached to such a router: :func:`run_attached`, with the
-  experiment's own :class:`teseo.trial_runner.TrialRunner` and plan (``python -m teseo.experiment.attach --help``);
+  experiment's own :class:`teseo.experiment.runner.TrialRunner` and plan (``python -m teseo.experiment.attach --help``);
 * brings the deployment up as processes, for the tests and benchmarks: :class:`Deployment`, each side
   optionally in its own network namespace, the learner optionally through the link emulator.
 """

@@ -2,10 +2,10 @@
 
 1. :func:`plan_trials` (pure) turns the options into a list of :class:`TrialSpec`:
    the goal, world, seed and mode of every trial, scenario phases included.
-2. :func:`execute` brings up every service (:class:`teseo.launch.System`, one OS
+2. :func:`execute` brings up every service (:class:`teseo.experiment.launch.System`, one OS
    process each, or all on one session with ``inproc``), runs the trials one
    after the other with a :class:`TrialRunner` and writes the run folder as it
-   goes (:class:`teseo.records.RunWriter`).
+   goes (:class:`teseo.analysis.run_folder.RunWriter`).
 3. :func:`run` then draws the plots (:mod:`teseo.analysis.plots`) and prints a summary.
 
 Scenarios (paper, section VII):
@@ -402,7 +402,7 @@ def execute(config: ExperimentConfig, plan: Sequence[TrialSpec], writer: RunWrit
 
 
 def _recorder(config: ExperimentConfig, system, writer: RunWriter, plan: Sequence[TrialSpec] = ()):
-    """A :class:`teseo.recording.Recorder` of the robot's keys into the run folder and/or onto a live Foxglove
+    """A :class:`teseo.tools.recorder.Recorder` of the robot's keys into the run folder and/or onto a live Foxglove
     server, or a no-op context."""
     import contextlib
 

@@ -79,7 +79,7 @@ def flags_of_run(record: dict) -> dict[str, Any]:
     for key in ("mode", "obstacle_world", "goal_world", "runs_dir"):  # no flag sets them
         if config.get(key, getattr(defaults, key)) != getattr(defaults, key):
             raise RunFileError(f"{key} = {config[key]!r} has no teseo run flag; run it from Python "
-                               "(teseo.experiment.run)")
+                               "(teseo.experiment.plan.run)")
     return flags
 
 

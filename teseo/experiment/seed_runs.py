@@ -17,7 +17,7 @@ from teseo.experiment.suite_runner import learner_setting, parse_seeds, run_lear
 
 def run_seed(args: tuple) -> list[dict]:
     """One seed's trials: ``(world, seed, trials, max_steps, noise_scale[, LearnerConfig[, SimConfig]])``; a row
-    per trial (:func:`teseo.suite.run_learner_seed`, which ``teseo suite`` runs too)."""
+    per trial (:func:`teseo.experiment.suite_runner.run_learner_seed`, which ``teseo suite`` runs too)."""
     world_name, seed, trials, max_steps, noise, *configs = args
     config = configs[0] if configs else None
     sim = configs[1] if len(configs) > 1 else None

@@ -5,7 +5,7 @@
     env = gymnasium.make("teseo.gym:teseo/OfficeCorridor-v0")  # the same, without the import
     env = make_env("office_corridor", max_steps=400, noise_scale=1.0, seed=0)  # any bundled world or path
 
-The environment runs :class:`teseo.local.LocalRobot`: the simulator's body, sensing's coding,
+The environment runs :class:`services.local_robot.LocalRobot`: the simulator's body, sensing's coding,
 safety's gate and emergency routine and the evaluator, the same cores and messages as a
 ``teseo run``, in the control-step protocol's order.
 

@@ -139,7 +139,7 @@ class Recorder:
         self.foxglove = foxglove or live is not None
         self.live = live
         self.world_for_trial = world_for_trial
-        self._views: dict = {}  # robot -> teseo.foxglove_view.FoxgloveView
+        self._views: dict = {}  # robot -> teseo.tools.foxglove_view.FoxgloveView
         self.foxglove_errors: Counter[str] = Counter()  # messages the Foxglove view could not convert
         self._wall_offset = time.time_ns() - time.monotonic_ns()
         self.robot = robot

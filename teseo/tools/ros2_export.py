@@ -1,7 +1,7 @@
 """A recording as a ROS 2 bag (MCAP storage, CDR), with standard messages, written with ``rosbags``.
 
 ``teseo export ros2 RECORDING.mcap OUT_DIR`` (docs/recording.md). The msgpack channels are read back
-(``teseo.recording.read_recording``) and, per robot ``r``:
+(``teseo.tools.playback.read_recording``) and, per robot ``r``:
 
 ============================  ==============================  ===========================================
 topic                         type                            from
