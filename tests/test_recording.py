@@ -24,8 +24,8 @@ from schemas import topics as T
 from services.options import ServiceOptions
 from teseo.analysis.run_folder import read_jsonl, read_trajectory
 from teseo.experiment.plan import ExperimentConfig, run
-from teseo.tools.recorder import JSON, JSON_PREFIX, JSONSCHEMA, MSGPACK, RECORDING_NAME, Recorder, json_schema
 from teseo.tools.playback import describe, read_recording, to_json_copy
+from teseo.tools.recorder import JSON, JSON_PREFIX, JSONSCHEMA, MSGPACK, RECORDING_NAME, Recorder, json_schema
 from tests.helpers import status, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent

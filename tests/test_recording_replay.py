@@ -19,8 +19,8 @@ from services.options import ServiceOptions
 from services.safety.node import build as build_safety
 from services.sensing.node import build as build_sensing
 from teseo.experiment.plan import ExperimentConfig, run
-from teseo.tools.recorder import RECORDING_NAME
 from teseo.tools.playback import RecordedMessage, read_recording, replay, replay_messages, wait_for_services
+from teseo.tools.recorder import RECORDING_NAME
 from tests.helpers import wait_until
 
 ROOT = Path(__file__).resolve().parent.parent

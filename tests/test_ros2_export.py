@@ -14,8 +14,8 @@ from rosbags.typesys import Stores, get_typestore
 from services.options import ServiceOptions
 from services.robot import NOMAD
 from teseo.experiment.plan import ExperimentConfig, run
-from teseo.tools.recorder import RECORDING_NAME
 from teseo.tools.playback import describe, read_recording
+from teseo.tools.recorder import RECORDING_NAME
 from teseo.tools.ros2_export import export_ros2
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
