@@ -1,14 +1,6 @@
-"""``teseo eval``: the greedy policy of a checkpoint from random starts in the office (Fig. 5, measured).
+"""Free space of a world for the robot's centre: the start's room, points of a policy field, sampled starts.
 
-Each episode is a trial in mode "greedy" (the learner neither learns nor grows)
-from a random collision-free pose in the start's room, reset with
-ResetRequest(pose=...). Reported (and written to ``eval.json``):
-
-* ``success_rate``: the share of episodes that reached the goal;
-* ``spl``: Success weighted by Path Length (Anderson et al. 2018, "On Evaluation of
-  Embodied Navigation Agents"): mean over episodes of S_i * l_i / max(p_i, l_i), with
-  l_i the oracle length from that start and p_i the path driven;
-* ``mean_path_ratio``: mean p_i / l_i over the successful episodes.
+Pure geometry on the known map (shapely), for ``teseo eval``'s random starts and the policy plot.
 
 The office is not a field of the world file: it is the start's *room*, derived from the
 map (:func:`start_room`): the free space for the robot's centre, opened morphologically

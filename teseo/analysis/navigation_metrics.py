@@ -1,19 +1,10 @@
-"""``teseo eval``: the greedy policy of a checkpoint from random starts in the office (Fig. 5, measured).
-
-Each episode is a trial in mode "greedy" (the learner neither learns nor grows)
-from a random collision-free pose in the start's room, reset with
-ResetRequest(pose=...). Reported (and written to ``eval.json``):
+"""Success weighted by Path Length and the other figures of ``teseo eval`` (``eval.json``).
 
 * ``success_rate``: the share of episodes that reached the goal;
 * ``spl``: Success weighted by Path Length (Anderson et al. 2018, "On Evaluation of
   Embodied Navigation Agents"): mean over episodes of S_i * l_i / max(p_i, l_i), with
   l_i the oracle length from that start and p_i the path driven;
 * ``mean_path_ratio``: mean p_i / l_i over the successful episodes.
-
-The office is not a field of the world file: it is the start's *room*, derived from the
-map (:func:`start_room`): the free space for the robot's centre, opened morphologically
-with a disc of ``ROOM_OPENING_M``, so that a passage narrower than about two robot
-diameters (a doorway) separates rooms, while open areas keep their shape.
 """
 
 from __future__ import annotations

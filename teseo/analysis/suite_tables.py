@@ -1,18 +1,9 @@
-"""``teseo suite``: the learner (or a baseline) over every world × seed of a suite, without Zenoh.
+"""``teseo suite``'s per-world table: pure functions of the rows of ``suite.jsonl``.
 
-One **job** is one world × one seed: all its trials in order, with one learner, on
-:class:`services.local_robot.LocalRobot` -- the very cores and seeds of ``teseo run --seed S``, as
-``bench/learning_results.py`` runs them. The pieces, each usable alone:
-
-* :func:`parse_seeds`, :func:`parse_setting_arg`, :func:`resolve_worlds` and :func:`plan` turn the
-  command line into a :class:`Plan` (a :class:`SuiteError` for bad input, before anything is written);
-* :func:`run_job` (picklable, top level) runs one :class:`Job` anywhere -- this process, a
-  multiprocessing worker or a Dask worker -- and returns its rows;
-* :func:`execute` runs the jobs in this process, a Pool or on a Dask scheduler, handing each job's rows
-  to a callback as it finishes;
-* :class:`SuiteDir` owns ``DIR/suite.jsonl`` (rows appended and flushed per job, sorted at the end) and
-  ``DIR/summary.json``;
-* :func:`world_summary` (pure) turns one world's rows into the table's numbers; :func:`table` prints them.
+:func:`world_summary` turns one world's rows into the table's numbers (reached, the median ratios of
+trial 1 and of the last trials, good seeds, collisions, the reflex share, failures by cause);
+:func:`summaries` does it for every world and :func:`table` prints them. The rows alone are enough, so a
+finished ``suite.jsonl`` is summarised again anywhere (:mod:`teseo.experiment.suite_runner` writes it).
 """
 
 from __future__ import annotations

@@ -13,15 +13,6 @@ trial is over:
 in both cases only once GroundTruth(t, n + 1), StepReport(t, n) and the learner's
 LearnerEvent(t, n + 1) (it has learned from step n: the goal's backward update
 included) have arrived, so that ending the trial never cuts the learner short.
-
-:class:`TrialRunner` drives the control-step protocol's runner side over a
-:class:`runtime.bus.Bus`: it waits until no service reports a not-ready state
-(safety not having seen the learner yet), then TrialControl(start), the status
-barrier, the body's reset; then it feeds the book until it says the trial is over (or nothing has
-progressed for ``stall_timeout_s``: "aborted"), and publishes TrialControl(end).
-The next trial's barrier waits until every service reports the new trial; since
-TrialControl end and start travel in order on one key from one publisher, the
-learner has finished (and checkpointed) trial t before it reports t + 1.
 """
 
 from __future__ import annotations

@@ -10,10 +10,8 @@ ResetRequest(pose=...). Reported (and written to ``eval.json``):
   l_i the oracle length from that start and p_i the path driven;
 * ``mean_path_ratio``: mean p_i / l_i over the successful episodes.
 
-The office is not a field of the world file: it is the start's *room*, derived from the
-map (:func:`start_room`): the free space for the robot's centre, opened morphologically
-with a disc of ``ROOM_OPENING_M``, so that a passage narrower than about two robot
-diameters (a doorway) separates rooms, while open areas keep their shape.
+The starts come from :mod:`teseo.analysis.free_space`, the figures from
+:mod:`teseo.analysis.navigation_metrics`.
 """
 
 from __future__ import annotations

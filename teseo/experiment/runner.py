@@ -1,19 +1,5 @@
 """One trial of the experiment over Zenoh: the thin driver around the pure :class:`TrialBook` (``book.py``).
 
-:class:`TrialBook` (pure: messages in, rows and records out, no Zenoh, no clock)
-collects what the services publish during trial t — GroundTruth, StepReport,
-Reinforcement, Action, LearnerEvent, SafetyState — whatever order they arrive
-in, drops what belongs to another trial or was seen already, and says when the
-trial is over:
-
-* ``"goal"``: Reinforcement(t, n) has ``goal_reached`` (the robot believes it arrived; the row's
-  ``reached`` is then judged on the truth, :mod:`services.evaluator.outcome`);
-* ``"step_limit"``: Reinforcement(t, n) came for the last allowed step (n + 1 >= max_steps);
-
-in both cases only once GroundTruth(t, n + 1), StepReport(t, n) and the learner's
-LearnerEvent(t, n + 1) (it has learned from step n: the goal's backward update
-included) have arrived, so that ending the trial never cuts the learner short.
-
 :class:`TrialRunner` drives the control-step protocol's runner side over a
 :class:`runtime.bus.Bus`: it waits until no service reports a not-ready state
 (safety not having seen the learner yet), then TrialControl(start), the status

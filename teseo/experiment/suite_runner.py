@@ -12,7 +12,7 @@ One **job** is one world × one seed: all its trials in order, with one learner,
   to a callback as it finishes;
 * :class:`SuiteDir` owns ``DIR/suite.jsonl`` (rows appended and flushed per job, sorted at the end) and
   ``DIR/summary.json``;
-* :func:`world_summary` (pure) turns one world's rows into the table's numbers; :func:`table` prints them.
+* the per-world table of the rows is :mod:`teseo.analysis.suite_tables`.
 """
 
 from __future__ import annotations

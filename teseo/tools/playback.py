@@ -1,28 +1,4 @@
-"""Record every message on ``teseo/**`` into an MCAP file, and replay a recording onto Zenoh.
-
-Recording (:class:`Recorder`; ``teseo record``, ``teseo run --record``): a raw Zenoh
-subscriber on ``teseo/**`` (or ``teseo/<robot>/**``), independent of any :class:`runtime.bus.Bus`,
-so it sees the bytes exactly as they were sent, valid or not:
-
-* one MCAP channel per key expression (``teseo/r1/body/scan``), message encoding ``msgpack``;
-* the channel's schema is the JSON Schema generated from the topic's pydantic model
-  (``schemas.topics``), schema encoding ``jsonschema``, named ``teseo.<Model>``; a key that is
-  not in the contract gets a channel without a schema;
-* log time = when the recorder received the message, on the wall clock (Unix ns: the host's
-  monotonic clock plus the wall-minus-monotonic offset taken when the recording started, so it
-  never jumps back), which Foxglove shows as dates; publish time = the sender's ``header.stamp_ns``
-  on its monotonic clock (what every Node stamps with; the receive time when the payload has
-  none). The metadata record ``teseo`` gives ``wall_minus_monotonic_ns``: on one machine
-  log time - offset - publish time is the delivery latency;
-* beside them, the Foxglove channels ``foxglove/<robot>/...`` (``teseo.tools.foxglove_view``: the world,
-  frames, rangers, paths, decisions), protobuf-encoded Foxglove schemas, and, with ``live``, the same
-  messages on the Foxglove WebSocket server (``teseo.tools.foxglove_live``);
-* with ``json=True`` every message is also written, decoded, on a parallel channel
-  ``json/<key>`` with message encoding ``json`` and the same schema: Foxglove cannot decode
-  msgpack, it can decode JSON with a JSON Schema (docs/recording.md).
-
-Queries (``body/reset``, ``status/...``) and liveliness tokens are not samples a subscriber
-sees, so they are not recorded.
+"""Read a recording of :mod:`teseo.tools.recorder` back, and replay it onto Zenoh.
 
 Replay (:func:`replay`; ``teseo replay``): republishes the ``msgpack`` channels in the order
 of the senders' stamps (publish time; or in log-time order, for senders on several hosts: see
@@ -31,6 +7,8 @@ of the senders' stamps (publish time; or in log-time order, for senders on sever
 ``robot`` is rewritten, every other byte of the value kept). So one service can be started
 alone and fed a real run: e.g. replay ``trial`` and ``body/scan`` into sensing, and compare
 its Situations with the recorded ones.
+
+:func:`read_recording`, :func:`describe` and :func:`to_json_copy` read a file without Zenoh.
 """
 
 from __future__ import annotations

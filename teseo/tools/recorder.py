@@ -1,4 +1,4 @@
-"""Record every message on ``teseo/**`` into an MCAP file, and replay a recording onto Zenoh.
+"""Record every message on ``teseo/**`` into an MCAP file (:mod:`teseo.tools.playback` reads it back).
 
 Recording (:class:`Recorder`; ``teseo record``, ``teseo run --record``): a raw Zenoh
 subscriber on ``teseo/**`` (or ``teseo/<robot>/**``), independent of any :class:`runtime.bus.Bus`,
@@ -23,14 +23,6 @@ so it sees the bytes exactly as they were sent, valid or not:
 
 Queries (``body/reset``, ``status/...``) and liveliness tokens are not samples a subscriber
 sees, so they are not recorded.
-
-Replay (:func:`replay`; ``teseo replay``): republishes the ``msgpack`` channels in the order
-of the senders' stamps (publish time; or in log-time order, for senders on several hosts: see
-:func:`replay_messages`), with the original spacing between messages (divided by ``speed``;
-``speed=0``: no waiting), optionally only some topics, optionally under another robot id (the header's
-``robot`` is rewritten, every other byte of the value kept). So one service can be started
-alone and fed a real run: e.g. replay ``trial`` and ``body/scan`` into sensing, and compare
-its Situations with the recorded ones.
 """
 
 from __future__ import annotations
