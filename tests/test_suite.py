@@ -210,3 +210,31 @@ def test_an_unreachable_dask_scheduler_is_refused_before_any_folder(tmp_path, ca
         assert _run(out, "--dask", "tcp://127.0.0.1:1") == 2
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _row(seed: int, trial: int, ratio: float, reached: bool = True) -> dict:
+    return {"world": "w", "seed": seed, "trial": trial, "reached": reached, "path_length_m": ratio * 10.0,
+            "oracle_length_m": 10.0, "steps": int(ratio * 10.0 / 0.254)}
+
+
+def test_the_suite_figure_curve_is_the_seeds_quartiles_and_a_miss_counts_as_the_step_limit():
+    from teseo.analysis.suite_figures import curve, median_seed
+
+    rows = [_row(s, t, r) for s, rs in enumerate([(2.0, 1.2), (3.0, 1.1), (4.0, 1.3)]) for t, r in enumerate(rs, 1)]
+    rows.append({**_row(3, 1, 1.5, reached=False), "steps": 400})  # 400 steps of 0.254 m: 10.16 x the oracle
+    rows.append(_row(3, 2, 1.0))
+    x, q25, q50, q75 = curve(rows)
+    assert list(x) == [1, 2]
+    assert q50[0] == pytest.approx(3.5) and q75[0] == pytest.approx(4 + 0.25 * 6.16)  # 2, 3, 4, 10.16
+    assert q25[1] <= q50[1] <= q75[1] and q50[1] == pytest.approx(1.15)
+    assert median_seed(rows, last=1) == 1  # last trials 1.2, 1.1, 1.3, 1.0: the lower median is seed 1's 1.1
+
+
+def test_teseo_plot_draws_one_figure_per_world_of_a_suite_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _run(out, "--workers", "1", seeds="0") == 0
+    capsys.readouterr()
+    assert main(["plot", str(out)]) == 0
+    figure = out / "figures" / f"{WORLD}.png"
+    assert capsys.readouterr().out.split() == [str(figure)]
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
