@@ -35,15 +35,9 @@ def _rows(suite_dir: Path) -> list[dict]:
         return [json.loads(line) for line in f if line.strip()]
 
 
-def _worlds(arguments: dict) -> dict[str, World]:
-    """The suite's worlds by name, from its ``--world`` arguments (bundled names, files or folders)."""
-    out: dict[str, World] = {}
-    for spec in arguments.get("world", []):
-        path = Path(spec)
-        files = sorted(path.glob("*.json")) if path.is_dir() else [path] if path.is_file() else []
-        for world in [load_world(str(p)) for p in files] or [load_world(spec)]:
-            out[world.name] = world
-    return out
+def _world(summary: dict, name: str) -> World:
+    """World ``name`` of the suite: its ``source`` in summary.json (a bundled name or a file), else the name."""
+    return load_world(summary.get("worlds", {}).get(name, {}).get("source", name))
 
 
 def _ratio(row: dict) -> float:
@@ -133,14 +127,13 @@ def plot_suite(suite_dir: str | Path, *, trajectories: bool = True) -> list[Path
     suite_dir = Path(suite_dir)
     rows = [r for r in _rows(suite_dir) if r.get("oracle_length_m")]
     summary = json.loads((suite_dir / SUMMARY_FILE).read_text()) if (suite_dir / SUMMARY_FILE).is_file() else {}
-    worlds = _worlds(summary.get("arguments", {}))
     settings = summary.get("settings", {})
     out_dir = suite_dir / "figures"
     out_dir.mkdir(exist_ok=True)
     written = []
     for name in sorted({r["world"] for r in rows}):
         mine = [r for r in rows if r["world"] == name]
-        world = worlds.get(name) or load_world(name)
+        world = _world(summary, name)
         seed = median_seed(mine)
         learner = settings.get("controller", "teseo") in ("teseo", "paper")
         path = (last_trajectory(world, seed, max(r["trial"] for r in mine), settings.get("max_steps"), settings)
