@@ -26,6 +26,7 @@ from schemas.messages import DecisionReason
 from services.learner.boundary import BoundaryFollower
 from services.learner.config import LearnerConfig
 from services.learner.echoes import echo_points, in_goal_frame
+from services.learner.loops import LoopEscape
 from services.learner.network import Classification, Network
 from services.learner.reflexes import (
     angular_distance,
@@ -133,8 +134,7 @@ class _Trial:
     #: the decision that entered the current module's region, while the stay lasts (config.explore_per_visit)
     stay: _Pending | None = None
     goal_turn: float | None = None  # the goal's unwrapped angle from the travel direction (reflexes.py)
-    visits: list[tuple[float, float]] = field(default_factory=list)  # odometry positions of this trial's steps
-    escape_left: int = 0  # reflex steps still to come after a loop was detected (config.escape_steps)
+    loops: LoopEscape | None = None  # [ours] services/learner/loops.py
     #: the learning steps of this trial: module, situation, odometry x, y and the goal's bearing (shortcuts)
     steps: list[tuple[int, np.ndarray, float, float, float]] = field(default_factory=list)
     #: the echoes of the last reflex.echo_memory_steps steps, odometry frame (services/learner/echoes.py)
@@ -166,7 +166,9 @@ class Learner:
         self._trial = self._new_trial()
 
     def _new_trial(self) -> _Trial:
-        return _Trial(boundary=BoundaryFollower(self.config.reflex))
+        cfg = self.config
+        return _Trial(boundary=BoundaryFollower(cfg.reflex),
+                      loops=LoopEscape(cfg.loop_radius_m, cfg.loop_min_steps, cfg.escape_steps))
 
     def end_trial(self) -> None:
         """The trial is over (goal, step limit or abort): forget the step in flight."""
@@ -188,8 +190,10 @@ class Learner:
             # more than half a turn round an obstacle, and the way to the goal is free: nothing left to
             # go round (without this, a robot that circled the goal would "unwind" by driving away)
             trial.goal_turn = float(wrap_deg(-obs.travel_deg))
+        loops = trial.loops
+        assert loops is not None  # _new_trial gives every trial its loop watch
         if act and self.learning and self.config.escape_steps > 0:
-            self._watch_loops(obs)
+            loops.watch((obs.odom[0], obs.odom[1]))
         if self.config.reflex.echo_memory_steps > 0:
             self._remember_echoes(x, obs)
         pending = trial.pending
@@ -244,12 +248,12 @@ class Learner:
             if at_goal:
                 act = False
 
-        if act and decision is None and self.learning and trial.escape_left > 0:
+        if act and decision is None and self.learning and loops.leads:
             # [ours] the robot came back where it was: the reflexes take over for a few steps, whatever
             # the modules say here (the network grows, as for unexperienced situations)
             decision, grew = self._reflex_step(x, obs, Classification.none(), reason="loop_escape")
-        if decision is not None and decision.source == "reflex" and trial.escape_left > 0:
-            trial.escape_left -= 1  # a reflex step, here or for an unexperienced situation (VI.A above)
+        if decision is not None and decision.source == "reflex":
+            loops.spend()  # a reflex step, here or for an unexperienced situation (VI.A above)
         if act and decision is None and trial.follow is not None:
             # [ours] no progress toward the goal: the boundary follower leads, whatever the modules say here
             decision, grew = self._reflex_step(x, obs, Classification.none(), reason="boundary")
@@ -279,20 +283,6 @@ class Learner:
         else:
             trial.pending = None
         return Outcome(decision, learning, grew, goal_update)
-
-    def _watch_loops(self, obs: Observation) -> None:
-        """[ours] A loop: the robot is back within ``loop_radius_m`` of where it was at least
-        ``loop_min_steps`` steps ago (odometry). The reflexes then get control for ``escape_steps`` steps."""
-        cfg = self.config
-        trial = self._trial
-        here = (obs.odom[0], obs.odom[1])
-        earlier = trial.visits[: max(0, len(trial.visits) - cfg.loop_min_steps + 1)]
-        if trial.escape_left == 0 and earlier:
-            past = np.asarray(earlier)
-            if np.min(np.hypot(past[:, 0] - here[0], past[:, 1] - here[1])) <= cfg.loop_radius_m:
-                trial.escape_left = cfg.escape_steps
-                trial.visits = []  # a fresh start: the escape itself must not count as a loop
-        trial.visits.append(here)
 
     def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
         """[ours] The echo memory (ReflexConfig.echo_memory_steps): the earlier steps' echoes seen from
@@ -373,7 +363,8 @@ class Learner:
         r = self._reflex_direction(x, obs, unsafe)
         b_est = self._estimate_b(x, obs, r)
         source = "reflex"
-        if self.config.grow_from_neighbours and self._trial.escape_left == 0:
+        loops = self._trial.loops
+        if self.config.grow_from_neighbours and not (loops is not None and loops.leads):
             # [ours] IV.B's neighbours in V.A (config.grow_from_neighbours): next to a free exemplar, a
             # neighbouring module clearly better than where the reflex's move is estimated to lead lends its
             # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
