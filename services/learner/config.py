@@ -40,8 +40,11 @@ class ReflexConfig:
     #: the rangers see of a doorway and, centred, clears door posts up to 0.16 m inside the jambs.
     margin_m: NonNegative = 0.18
     #: when no safe direction within max_turn_deg brings the goal nearer, those safe for the body widened
-    #: by only this much (m) compete too: a gap beside an obstacle (0.95 m above the box of
-    #: office_corridor_obstacle) that the fully widened body does not fit.
+    #: by only this much (m) compete too: a gap beside an obstacle that the fully widened body does not fit.
+    #: Less squeezes through more gaps but past more door jambs, behind which the invisible posts stand: 0.10
+    #: got round office_corridor_obstacle's box in 19 of 30 trials (7 at 0.14), but on 40 generated
+    #: training worlds gave 407 collisions against 345 and on the training suite 74 against 63
+    #: (docs/notes/2026-12-21-follower-variants.md).
     squeeze_margin_m: NonNegative = 0.14
     #: free travel (m) the widened body needs: two steps, so the reflexes turn before the emergency
     #: routine has to stop them.
