@@ -212,7 +212,7 @@ def test_an_unreachable_dask_scheduler_is_refused_before_any_folder(tmp_path, ca
     assert not out.exists()
 
 
-def _row(seed: int, trial: int, ratio: float, reached: bool = True) -> dict:
+def _figure_row(seed: int, trial: int, ratio: float, reached: bool = True) -> dict:
     return {"world": "w", "seed": seed, "trial": trial, "reached": reached, "path_length_m": ratio * 10.0,
             "oracle_length_m": 10.0, "steps": int(ratio * 10.0 / 0.254)}
 
@@ -220,9 +220,9 @@ def _row(seed: int, trial: int, ratio: float, reached: bool = True) -> dict:
 def test_the_suite_figure_curve_is_the_seeds_quartiles_and_a_miss_counts_as_the_step_limit():
     from teseo.analysis.suite_figures import curve, median_seed
 
-    rows = [_row(s, t, r) for s, rs in enumerate([(2.0, 1.2), (3.0, 1.1), (4.0, 1.3)]) for t, r in enumerate(rs, 1)]
-    rows.append({**_row(3, 1, 1.5, reached=False), "steps": 400})  # 400 steps of 0.254 m: 10.16 x the oracle
-    rows.append(_row(3, 2, 1.0))
+    rows = [_figure_row(s, t, r) for s, rs in enumerate([(2.0, 1.2), (3.0, 1.1), (4.0, 1.3)]) for t, r in enumerate(rs, 1)]
+    rows.append({**_figure_row(3, 1, 1.5, reached=False), "steps": 400})  # 400 steps of 0.254 m: 10.16 x the oracle
+    rows.append(_figure_row(3, 2, 1.0))
     x, q25, q50, q75 = curve(rows)
     assert list(x) == [1, 2]
     assert q50[0] == pytest.approx(3.5) and q75[0] == pytest.approx(4 + 0.25 * 6.16)  # 2, 3, 4, 10.16
