@@ -262,20 +262,7 @@ class Learner:
             if cls.winner is None:
                 decision, grew = self._reflex_step(x, obs, cls, reason="unexperienced")
             else:
-                decision = self._network_action(x, cls)
-                if self.config.reflex.remember_bumps:
-                    unsafe = self._unsafe(x, obs, remembered=True)
-                    if unsafe[round(decision.direction_deg / self.config.direction_step_deg) % len(unsafe)]:
-                        # [ours] the network's move collided before here (this trial nearby, or any trial
-                        # from a situation a bump's exemplar contains): the reflexes, which know the bump,
-                        # take this step, and the network grows here (in greedy mode it does not)
-                        decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe,
-                                                           reason="remembered_bump")
-                if decision.source == "network" and not self._guard_passes(x, decision.direction_deg):
-                    # [ours] the move runs into an echo seen now or in the last steps (a jamb's end by a
-                    # door post): the reflexes, which see the same echoes, take this step
-                    decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations),
-                                                       reason="near_echo")
+                decision, grew = self._vetted(x, obs, cls, self._network_action(x, cls))
         if decision is not None:
             decision.direction_deg = float(wrap_deg(decision.direction_deg))
             if self.learning and decision.module is not None and self.config.shortcut_rate > 0.0:
@@ -283,6 +270,26 @@ class Learner:
         else:
             trial.pending = None
         return Outcome(decision, learning, grew, goal_update)
+
+    def _vetted(self, x: np.ndarray, obs: Observation, cls: Classification,
+                decision: Decision) -> tuple[Decision, bool]:
+        """[ours] The network's move (IV.B), unless the reflexes know it to be unsafe; then they take the step
+        and the network grows there (in greedy mode they act alone). Whether it grew.
+
+        * ``remembered_bump``: the move collided before here (this trial nearby, or any trial from a
+          situation a bump's exemplar contains; ReflexConfig.remember_bumps);
+        * ``near_echo``: the move runs into an echo seen now or in the last steps, a jamb's end by a door
+          post (ReflexConfig.network_guard_m), also when a neighbour lent the reflexes' replacement.
+        """
+        grew = False
+        if self.config.reflex.remember_bumps:
+            unsafe = self._unsafe(x, obs, remembered=True)
+            if unsafe[round(decision.direction_deg / self.config.direction_step_deg) % len(unsafe)]:
+                decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), unsafe,
+                                                   reason="remembered_bump")
+        if decision.source == "network" and not self._guard_passes(x, decision.direction_deg):
+            decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), reason="near_echo")
+        return decision, grew
 
     def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
         """[ours] The echo memory (ReflexConfig.echo_memory_steps): the earlier steps' echoes seen from
