@@ -4,8 +4,9 @@ Left: path / oracle per trial, the median over the world's seeds and the band fr
 percentile (a trial that missed the goal counts as the step limit's ratio, so a miss shows); the
 oracle at 1 and the good-seed bar (1.15) as lines. Right: the world (``world_plot.draw_world``) with its
 oracle path and the last trial of the median seed (the seed whose last-3 median is the median of
-them), driven again on :class:`services.local_robot.LocalRobot` with the suite's settings: the rows do
-not keep trajectories, and a job replays exactly (same cores, same seeds).
+them), which the caller drives again (``teseo plot`` passes
+:func:`teseo.experiment.suite_runner.last_trajectory`): the rows keep no trajectories, and a job replays
+exactly (same cores, same seeds).
 
     teseo plot DIR        # DIR holds suite.jsonl: writes DIR/figures/<world>.png
 """
@@ -14,25 +15,19 @@ from __future__ import annotations
 
 import json
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from services.simulator.world import World, load_world
-
-ROWS_FILE = "suite.jsonl"
-SUMMARY_FILE = "summary.json"
-GOOD_RATIO = 1.15  # the good-seed bar (teseo.analysis.suite_tables)
+from teseo.analysis.run_folder import read_jsonl
+from teseo.analysis.suite_tables import GOOD_RATIO, ROWS_FILE, SUMMARY_FILE
 
 
 def is_suite_dir(path: str | Path) -> bool:
     return (Path(path) / ROWS_FILE).is_file()
-
-
-def _rows(suite_dir: Path) -> list[dict]:
-    with open(suite_dir / ROWS_FILE) as f:
-        return [json.loads(line) for line in f if line.strip()]
 
 
 def _world(summary: dict, name: str) -> World:
@@ -65,34 +60,6 @@ def median_seed(rows: list[dict], last: int = 3) -> int:
     return order[(len(order) - 1) // 2]
 
 
-def last_trajectory(world: World, seed: int, trials: int, max_steps: int | None, settings: dict) -> list[tuple]:
-    """The true (x, y) of every step of trial ``trials`` of ``seed``, the suite's job driven again."""
-    from services.learner.config import LearnerConfig
-    from services.learner.core import Learner
-    from services.local_robot import LocalRobot, run_learning_trial
-    from services.simulator.config import SimConfig
-    from services.simulator.oracle import step_limit
-
-    overrides = settings.get("overrides", {})
-    base = LearnerConfig.paper() if settings.get("controller") == "paper" else LearnerConfig()
-    learner = Learner(base.with_overrides(overrides.get("learner", {})), np.random.default_rng(seed))
-    robot = LocalRobot(world, seed=seed, noise_scale=settings.get("noise_scale", 1.0),
-                       sim=SimConfig().with_overrides(overrides.get("sim", {})))
-    limit = max_steps if max_steps is not None else step_limit(world)
-    points: list[tuple] = []
-
-    def on_step(_decision, step) -> None:
-        points.append((step.truth.pose.x, step.truth.pose.y))
-
-    try:
-        for trial in range(1, trials + 1):
-            points[:] = [(world.start.x, world.start.y)]  # only the last trial's are kept
-            run_learning_trial(robot, learner, trial, limit, seed, on_step=on_step)
-    finally:
-        robot.close()
-    return points
-
-
 def world_figure(world: World, rows: list[dict], trajectory: list[tuple] | None, seed: int | None):
     """The figure of one world (module docstring)."""
     from teseo.analysis.world_plot import draw_world
@@ -122,10 +89,14 @@ def world_figure(world: World, rows: list[dict], trajectory: list[tuple] | None,
     return fig
 
 
-def plot_suite(suite_dir: str | Path, *, trajectories: bool = True) -> list[Path]:
-    """``DIR/figures/<world>.png`` for every world of the suite folder; the paths written."""
+Trajectory = Callable[[World, int, dict], "list[tuple[float, float]] | None"]
+
+
+def plot_suite(suite_dir: str | Path, trajectory: Trajectory | None = None) -> list[Path]:
+    """``DIR/figures/<world>.png`` for every world of the suite folder; the paths written.
+    ``trajectory(world, seed, settings)``: the last trial's path of a job, if one is to be drawn."""
     suite_dir = Path(suite_dir)
-    rows = [r for r in _rows(suite_dir) if r.get("oracle_length_m")]
+    rows = [r for r in read_jsonl(suite_dir / ROWS_FILE) if r.get("oracle_length_m")]
     summary = json.loads((suite_dir / SUMMARY_FILE).read_text()) if (suite_dir / SUMMARY_FILE).is_file() else {}
     settings = summary.get("settings", {})
     out_dir = suite_dir / "figures"
@@ -135,9 +106,7 @@ def plot_suite(suite_dir: str | Path, *, trajectories: bool = True) -> list[Path
         mine = [r for r in rows if r["world"] == name]
         world = _world(summary, name)
         seed = median_seed(mine)
-        learner = settings.get("controller", "teseo") in ("teseo", "paper")
-        path = (last_trajectory(world, seed, max(r["trial"] for r in mine), settings.get("max_steps"), settings)
-                if trajectories and learner else None)
+        path = trajectory(world, seed, settings) if trajectory is not None else None
         fig = world_figure(world, mine, path, seed)
         out = out_dir / f"{name}.png"
         fig.savefig(out, dpi=90)

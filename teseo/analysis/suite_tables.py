@@ -11,17 +11,15 @@ from __future__ import annotations
 import statistics
 from collections.abc import Iterable, Sequence
 
+#: the suite folder's two files (teseo.experiment.suite_runner writes them, this layer reads them)
+ROWS_FILE = "suite.jsonl"
+SUMMARY_FILE = "summary.json"
 #: the causes of a failed trial the table counts (failure_cause)
 CAUSES = ("false_arrival", "phantom_goal", "step_limit", "aborted")
-
-
-
-#: "teseo": the learner as configured (LearnerConfig()); "paper": the paper's (LearnerConfig.paper(): every
-#: mechanism of ours off); the baselines
-
-
 LAST = 3  # the table's "last trials": the acceptance window
 GOOD_RATIO = 1.15  # a good seed's bar on each of its last trials (× oracle)
+
+
 # -- the per-world summary (pure) --------------------------------------------------------------------------
 def _ratio(row: dict) -> float:
     return row["path_length_m"] / row["oracle_length_m"]

@@ -28,7 +28,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from teseo.analysis.suite_figures import is_suite_dir, plot_suite
 
     if is_suite_dir(args.run_dir):
-        for path in plot_suite(args.run_dir, trajectories=not args.no_trajectories):
+        from teseo.experiment.suite_runner import last_trajectory
+
+        for path in plot_suite(args.run_dir, None if args.no_trajectories else last_trajectory):
             print(path, flush=True)
         return 0
     return plot_main([args.run_dir, *(["--no-policy"] if args.no_policy else [])])

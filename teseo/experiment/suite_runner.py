@@ -17,6 +17,7 @@ One **job** is one world × one seed: all its trials in order, with one learner,
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -36,18 +37,12 @@ from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.config import SimConfig
 from services.simulator.oracle import oracle_length_m, reachable, step_limit
 from services.simulator.world import World, WorldError, load_world
-from teseo.analysis.suite_tables import summaries
-
-#: "teseo": the learner as configured (LearnerConfig()); "paper": the paper's (LearnerConfig.paper(): every
-#: mechanism of ours off); the baselines
-
+from teseo.analysis.suite_tables import ROWS_FILE, SUMMARY_FILE, summaries
 
 #: "teseo": the learner as configured (LearnerConfig()); "paper": the paper's (LearnerConfig.paper(): every
 #: mechanism of ours off); the baselines
 LEARNERS = ("teseo", "paper")
 CONTROLLERS = (*LEARNERS, "reflexes", "apf", "vfh")
-ROWS_FILE = "suite.jsonl"
-SUMMARY_FILE = "summary.json"
 
 
 class SuiteError(ValueError):
@@ -216,12 +211,19 @@ def plan(worlds: Sequence[str], seeds: str, trials: int, *, max_steps: int | Non
 
 
 # -- running a job ---------------------------------------------------------------------------------------
+def learner_config(controller: str, overrides: dict) -> LearnerConfig:
+    """A suite job's learner: ``LearnerConfig()`` ("teseo") or ``LearnerConfig.paper()``, with the ``--set``
+    overrides."""
+    return (LearnerConfig.paper() if controller == "paper" else LearnerConfig()).with_overrides(overrides)
+
+
 def run_learner_seed(world: World | str, seed: int, trials: int, max_steps: int | None, noise_scale: float = 1.0,
-                     config: LearnerConfig | None = None, sim: SimConfig | None = None) -> list[dict]:
+                     config: LearnerConfig | None = None, sim: SimConfig | None = None,
+                     on_step: Callable[..., None] | None = None) -> list[dict]:
     """One seed's trials of the learner core on :class:`LocalRobot`, as ``teseo run --seed S`` runs them; a
     row per trial: world, controller, seed, trial, every key of :func:`run_learning_trial`, the oracle's
     length, ``ratio`` (path / oracle) and the network's size after the trial. ``max_steps`` None: the
-    world's :func:`default_max_steps`."""
+    world's :func:`default_max_steps`. ``on_step(trial, decision, step)``, if given, sees every step."""
     world = load_world(world) if isinstance(world, str) else world
     oracle = oracle_length_m(world)
     max_steps = max_steps if max_steps is not None else default_max_steps(world)
@@ -230,12 +232,32 @@ def run_learner_seed(world: World | str, seed: int, trials: int, max_steps: int 
     rows = []
     try:
         for trial in range(1, trials + 1):
-            row = run_learning_trial(robot, learner, trial, max_steps, seed)
+            row = run_learning_trial(robot, learner, trial, max_steps, seed,
+                                     on_step=None if on_step is None else functools.partial(on_step, trial))
             rows.append({"world": world.name, "controller": "teseo", "seed": seed, "trial": trial, **row,
                          "oracle_length_m": oracle, "ratio": row["path_length_m"] / oracle, **learner.counts()})
     finally:
         robot.close()
     return rows
+
+
+def last_trajectory(world: World, seed: int, settings: dict) -> list[tuple[float, float]] | None:
+    """The true (x, y) of every step of the last trial of ``seed``'s job, driven again with the suite's
+    ``settings`` (summary.json's): a job replays exactly. None for a baseline."""
+    if settings.get("controller", "teseo") not in LEARNERS:
+        return None
+    overrides = settings.get("overrides", {})
+    trials = settings["trials"]
+    points = [(world.start.x, world.start.y)]
+
+    def on_step(trial: int, _decision, step) -> None:
+        if trial == trials:
+            points.append((step.truth.pose.x, step.truth.pose.y))
+
+    run_learner_seed(world, seed, trials, settings.get("max_steps"), settings.get("noise_scale", 1.0),
+                     learner_config(settings.get("controller", "teseo"), overrides.get("learner", {})),
+                     SimConfig().with_overrides(overrides.get("sim", {})), on_step=on_step)
+    return points
 
 
 def failure_cause(row: dict, world: World) -> str:
@@ -262,8 +284,7 @@ def run_job(job: Job) -> list[dict]:
 
 def _job_rows(job: Job) -> list[dict]:
     if job.controller in LEARNERS:
-        base = LearnerConfig.paper() if job.controller == "paper" else LearnerConfig()
-        config = base.with_overrides(dict(job.learner))
+        config = learner_config(job.controller, dict(job.learner))
         sim = SimConfig().with_overrides(dict(job.sim))
         rows = run_learner_seed(job.world, job.seed, job.trials, job.max_steps, job.noise_scale, config, sim)
         return [{**row, "controller": job.controller} for row in rows]
