@@ -8,7 +8,6 @@ import argparse
 from teseo.commands.common import add_zenoh_options, non_negative_float, open_session, robot_id, setup_logging
 
 
-# -- teseo conformance ----------------------------------------------------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("conformance", help="check a running body (simulator or hardware bridge) against the "
                                            "contract of docs/hardware-bridge.md",

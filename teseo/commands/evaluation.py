@@ -19,7 +19,6 @@ from teseo.commands.common import (
 )
 
 
-# -- teseo eval / plot -----------------------------------------------------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="the greedy policy of a checkpoint from random starts: success, SPL",
                        description="Run the greedy policy of a learner checkpoint from N random collision-free "

@@ -13,7 +13,6 @@ log = logging.getLogger("teseo.cli")
 
 
 
-# -- teseo linkem ---------------------------------------------------------------------------------
 def add_parser(sub) -> None:
     from runtime.linkem import LinkProfile
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 from teseo.commands.common import simulator_cli
 
 
-# -- teseo oracle (teseo worlds: teseo/commands/worlds.py) -------------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("oracle", help="shortest collision-free path of a world, on its known map")
     p.add_argument("--world", required=True, help="bundled world name or path to a world JSON file")

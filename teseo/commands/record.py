@@ -10,7 +10,6 @@ from teseo.commands.common import add_zenoh_options, non_negative_float, open_se
 from teseo.tools.foxglove_live import add_live_options
 
 
-# -- teseo record / replay (teseo/tools/playback.py, docs/recording.md) -----------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("record", help="record every message on teseo/** into an MCAP file",
                        description="Subscribe to teseo/** (or teseo/<robot>/**) beside a running system and write "

@@ -13,7 +13,6 @@ log = logging.getLogger("teseo.cli")
 
 
 
-# -- teseo router ----------------------------------------------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("router", help="run the embedded Zenoh router alone",
                        description="Run the Zenoh router that `teseo run` embeds, so that services "

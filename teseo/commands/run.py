@@ -32,7 +32,6 @@ def _phases(value: str) -> tuple[int, int, int]:
     return tuple(int(p) for p in parts)
 
 
-# -- teseo run ---------------------------------------------------------------------------
 def add_parser(sub) -> None:
     from services.registry import SERVICE_NAMES
 

@@ -20,7 +20,6 @@ log = logging.getLogger("teseo.cli")
 
 
 
-# -- teseo service ---------------------------------------------------------------------
 def add_parser(sub) -> None:
     p = sub.add_parser("service", help="run one service in this process until SIGINT/SIGTERM",
                        description="Run one service (simulator, sensing, safety, evaluator, learner, or "
