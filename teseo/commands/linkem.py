@@ -12,7 +12,6 @@ from teseo.commands.common import non_negative_float, non_negative_int, setup_lo
 log = logging.getLogger("teseo.cli")
 
 
-
 def add_parser(sub) -> None:
     from runtime.linkem import LinkProfile
 

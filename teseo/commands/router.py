@@ -12,7 +12,6 @@ from teseo.commands.common import port, setup_logging, signal_name
 log = logging.getLogger("teseo.cli")
 
 
-
 def add_parser(sub) -> None:
     p = sub.add_parser("router", help="run the embedded Zenoh router alone",
                        description="Run the Zenoh router that `teseo run` embeds, so that services "

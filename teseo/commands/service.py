@@ -19,7 +19,6 @@ from teseo.commands.common import (
 log = logging.getLogger("teseo.cli")
 
 
-
 def add_parser(sub) -> None:
     p = sub.add_parser("service", help="run one service in this process until SIGINT/SIGTERM",
                        description="Run one service (simulator, sensing, safety, evaluator, learner, or "
