@@ -16,6 +16,8 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from teseo.commands.common import non_negative_int, positive_int
+
 #: services.simulator.worldgen.KINDS (a test checks), here so that building the parser imports nothing.
 KINDS: tuple[str, ...] = ("office", "maze", "clutter", "mixed")
 
@@ -26,23 +28,6 @@ def _one_line_errors(parser: argparse.ArgumentParser) -> None:
         parser.exit(2, f"{parser.prog}: error: {message} (see --help)\n")
 
     parser.error = error  # type: ignore[method-assign]
-
-
-def _non_negative_int(value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
-    if number < 0:
-        raise argparse.ArgumentTypeError(f"{value} is negative")
-    return number
-
-
-def _positive_int(value: str) -> int:
-    number = _non_negative_int(value)
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not a positive integer")
-    return number
 
 
 def add_parser(sub) -> None:
@@ -57,9 +42,9 @@ def add_parser(sub) -> None:
                            description="Generate indoor worlds (rooms, doors with invisible posts and specular "
                                        "jambs, corridors, boxes; start and goal in different rooms). The same seed "
                                        "and kind give the same file, byte for byte.")
-    g.add_argument("--seed", type=_non_negative_int, required=True, help="seed (>= 0) of the first world")
+    g.add_argument("--seed", type=non_negative_int, required=True, help="seed (>= 0) of the first world")
     g.add_argument("--kind", choices=KINDS, default="mixed", help="kind of building (default mixed)")
-    g.add_argument("--count", type=_positive_int, default=1,
+    g.add_argument("--count", type=positive_int, default=1,
                    help="worlds for seeds N..N+K-1 (default 1); with K > 1, --out is a folder")
     g.add_argument("--out", required=True, type=Path, metavar="FILE|DIR",
                    help="the world file, or a folder (K > 1, or an existing folder): DIR/gen_<kind>_<seed>.json")
