@@ -44,7 +44,7 @@ from services.sensing.core import Drop as SensingDrop
 from services.sensing.core import SensingConfig, SensingCore, situation_goal
 from services.simulator.config import SimConfig
 from services.simulator.core import Body, Reading, trial_seed
-from services.simulator.oracle import oracle_length_m
+from services.simulator.oracle import MIN_STEP_LIMIT, oracle_length_m
 from services.simulator.readings import beacon_message, report_message, scan_message, truth_message
 from services.simulator.world import World, load_world
 
@@ -212,7 +212,8 @@ def run_learning_trial(robot: LocalRobot, learner: Learner, trial: int, max_step
             "collisions": collisions, "reflex_steps": reflex}
 
 
-DEFAULT_MAX_STEPS = 400  # teseo run's default step limit (102 m of travel, ~10x the office's oracle path)
+#: run_controller's step limit when none is given: oracle.step_limit's floor (teseo suite scales it per world)
+DEFAULT_MAX_STEPS = MIN_STEP_LIMIT
 
 
 def run_controller(name: str, world: World | str = "office_corridor", trials: int = 1, seed: int = 0,
