@@ -21,6 +21,7 @@ from schemas import (
     Reinforcement,
     ResetReply,
     ResetRequest,
+    Situation,
     StepReport,
     TrialControl,
 )
@@ -50,7 +51,9 @@ def _truth(t, n, x, path=0.254, collision=False):
 
 def _step_messages(t: int, n: int, *, goal: bool = False, collision: bool = False, stopped: bool = False,
                    source: str = "reflex", path: float = 0.254, modules: int = 1) -> list:
-    """What the services publish for step n: Action(n), LearnerEvent(n), StepReport(n), GroundTruth(n+1), Reinf(n)."""
+    """What the services publish for step n: Action(n), LearnerEvent(n), StepReport(n), GroundTruth(n+1), Reinf(n),
+    and Situation(n+1), coded from the scan after the step (the goal at x = 5, east)."""
+    odom = Pose2D(x=0.25 * (n + 1), y=0.0, theta_deg=0.0)
     return [
         Action(header=_h(t, n), direction_deg=10.0 * n, source=source, module=0 if source == "network" else None),
         LearnerEvent(header=_h(t, n), source=source, module=0, pa_deg=22.5, s_deg=1.0, mu=0.1, sigma=0.2,
@@ -58,10 +61,11 @@ def _step_messages(t: int, n: int, *, goal: bool = False, collision: bool = Fals
                      unexperienced=source == "reflex", modules=modules, exemplars=2 * modules),
         StepReport(header=_h(t, n), travelled_m=0.25, commanded_m=0.254, clearance_m=0.4 + 0.01 * n,
                    collision=collision, stopped=stopped, retracted_m=0.05 if stopped else 0.0, substeps=8,
-                   odom=Pose2D(x=0.25 * (n + 1), y=0.0, theta_deg=0.0)),
+                   odom=odom),
         _truth(t, n + 1, 0.25 * (n + 1), path=path, collision=collision),
         Reinforcement(header=_h(t, n), z=-3.0 if collision else -0.2, components={"step": -0.1},
                       goal_reached=goal, collision=collision, goal_distance_m=1.0),
+        Situation(header=_h(t, n + 1), x=[0.5] * 40, goal_distance_m=5.0 - odom.x, goal_bearing_deg=0.0, odom=odom),
     ]
 
 
@@ -84,7 +88,7 @@ def test_trial_ends_on_the_goal_only_once_the_learner_has_learned_from_the_last_
     for msg in msgs[:-1]:
         book.offer(msg)
         assert book.end_reason() is None
-    assert book.waiting_for_learner_only
+    assert book.waiting_after_last_step
     assert book.waiting_for() == "LearnerEvent(step 3)"
     book.offer(msgs[-1])
     assert book.end_reason() == "goal"
@@ -159,18 +163,44 @@ def test_the_default_step_limit_scales_with_the_worlds_oracle():
 
 
 def test_the_believed_goal_comes_from_the_situation_of_the_steps_own_scan_even_after_a_stale_copy():
-    from schemas import Situation
-
     def situation(odom_x: float, goal_distance: float) -> Situation:  # the goal straight ahead (east)
         return Situation(header=_h(1, 1), x=[0.5] * 40, goal_distance_m=goal_distance, goal_bearing_deg=0.0,
                          odom=Pose2D(x=odom_x, y=0.0, theta_deg=0.0))
 
     book = TrialBook(_spec(max_steps=1))
     for msg in _trial(steps=1):
-        book.offer(msg)
+        if not isinstance(msg, Situation):
+            book.offer(msg)
     book.offer(situation(0.0, 9.0))  # a stale copy: another step's odometry, and first
+    assert book.end_reason() is None  # the trial waits for the situation after its last step
     book.offer(situation(0.25, 2.0))  # the real one: StepReport(0)'s odometry
     assert book.summary(book.end_reason(), 0.0)["believed_goal_world"] == pytest.approx([2.25, 0.0])
+
+
+def test_the_trial_ends_only_once_the_situation_after_its_last_step_has_come():
+    """The judgement reads where the robot last believed the goal (the beacon may have moved it): a trial
+    judged before that situation arrived would depend on arrival order (it did, under load)."""
+    book = TrialBook(_spec(max_steps=2))
+    msgs = _trial(steps=2)
+    final = [m for m in msgs if isinstance(m, Situation) and m.header.step == 2]
+    for msg in msgs:
+        if msg not in final:
+            book.offer(msg)
+    assert book.end_reason() is None and book.waiting_after_last_step
+    assert book.waiting_for() == "Situation(step 2) from step 1's scan"
+    book.offer(*final)
+    assert book.end_reason() == "goal" and not book.waiting_after_last_step
+
+
+def test_a_step_without_its_situation_keeps_the_last_believed_goal_not_the_true_one():
+    from services.evaluator.outcome import BeliefTrack
+
+    track = BeliefTrack(goal=(5.0, 0.0), tolerance_m=0.3)
+    track.add((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert track.believed_goal == (5.0, 0.0)  # at first: the trial's goal
+    track.add((0.25, 0.0, 0.0), (0.25, 0.0, 0.0), (4.0, 1.0))  # the beacon moved it
+    track.add((0.5, 0.0, 0.0), (0.5, 0.0, 0.0))  # no situation for this step
+    assert track.believed_goal == (4.0, 1.0)
 
 
 def test_messages_of_another_trial_and_duplicates_are_dropped_and_counted():

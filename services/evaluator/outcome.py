@@ -95,9 +95,13 @@ class BeliefTrack:
     def add(self, true_pose: Pose | None, believed_pose: Pose,
             believed_goal: tuple[float, float] | None = None) -> None:
         """The poses after a step (or at the reset); ``true_pose`` None where the truth is missing;
-        ``believed_goal`` (default: the trial's goal) where the robot believes the goal is, odometry frame."""
+        ``believed_goal`` where the robot believes the goal is, odometry frame (None: where it last believed
+        it; at first the trial's goal: the beacon may have moved it since, so the true goal is no stand-in)."""
         self.believed_pose = believed_pose
-        self.believed_goal = believed_goal if believed_goal is not None else self.goal
+        if believed_goal is not None:
+            self.believed_goal = believed_goal
+        elif self.believed_goal is None:
+            self.believed_goal = self.goal
         if true_pose is not None:
             self.true_pose = true_pose
             self.errors.append(math.hypot(true_pose[0] - believed_pose[0], true_pose[1] - believed_pose[1]))

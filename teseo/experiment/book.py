@@ -165,22 +165,39 @@ class TrialBook:
         if self.terminal is None:
             return None
         n, reason = self.terminal
-        if n + 1 in self.truth and n in self.reports and n + 1 in self.events:
+        if self._last_step_done() and n + 1 in self.events and self._situation_after(n) is not None:
             return reason
         return None
 
     @property
-    def waiting_for_learner_only(self) -> bool:
-        """The last step is complete but the learner has not said it learned from it."""
-        if self.terminal is None:
+    def waiting_after_last_step(self) -> bool:
+        """The last step is complete but the learner has not said it learned from it, or the situation coded
+        from the last settled scan (where the robot ends up believing the goal: :meth:`judge`) has not come."""
+        if self.terminal is None or not self._last_step_done():
             return False
         n, _ = self.terminal
-        return n + 1 in self.truth and n in self.reports and n + 1 not in self.events
+        return n + 1 not in self.events or self._situation_after(n) is None
+
+    def _last_step_done(self) -> bool:
+        assert self.terminal is not None
+        n, _ = self.terminal
+        return n + 1 in self.truth and n in self.reports
+
+    def _situation_after(self, n: int) -> Situation | None:
+        """The situation coded from step n's settled scan: Situation(n + 1) with StepReport(n)'s odometry
+        (a stale copy has another step's odometry)."""
+        report = self.reports.get(n)
+        if report is None:
+            return None
+        return next((c for c in self.situations.get(n + 1, ()) if c.odom == report.odom), None)
 
     def waiting_for(self) -> str:
         """What the trial is waiting for, in words (for the log when it stalls)."""
-        if self.waiting_for_learner_only:
-            return f"LearnerEvent(step {self.terminal[0] + 1})"
+        if self.waiting_after_last_step:
+            n = self.terminal[0]
+            return " and ".join(what for what, missing in (
+                (f"LearnerEvent(step {n + 1})", n + 1 not in self.events),
+                (f"Situation(step {n + 1}) from step {n}'s scan", self._situation_after(n) is None)) if missing)
         n = len(self.reports)  # the step being executed: 0..n-1 have their reports
         if 0 not in self.truth:
             return "GroundTruth(step 0): the body did not publish after the reset"
@@ -287,8 +304,7 @@ class TrialBook:
             track.add(start, start)  # odometry := truth at the reset
         for n, report in sorted(self.reports.items()):
             truth = self.truth.get(n + 1)
-            # the situation coded from this step's settled scan (a stale copy has another step's odometry)
-            situation = next((c for c in self.situations.get(n + 1, ()) if c.odom == report.odom), None)
+            situation = self._situation_after(n)
             track.add(_xyt(truth.pose) if truth else None, _xyt(report.odom),
                       situation_goal(situation) if situation else None)
         return track.judge(believed_reached=reason == "goal", ended=reason)  # "goal": the robot believed it

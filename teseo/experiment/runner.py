@@ -57,7 +57,7 @@ class RunnerConfig:
     barrier_timeout_s: float = 30.0  # every service must report the new trial within this
     reset_timeout_s: float = 30.0  # the body's reset (loading another world can take a while)
     stall_timeout_s: float = 30.0  # no new message for this long: the trial is "aborted"
-    final_event_timeout_s: float = 10.0  # the learner's LearnerEvent after the last step
+    final_event_timeout_s: float = 10.0  # the LearnerEvent and the final Situation after the last step
     barrier_services: tuple[str, ...] = BARRIER_SERVICES
     #: States in which a service cannot take part in a trial (safety's gate forwards nothing while it
     #: has not seen the learner). A trial starts only once no barrier service reports one, so a state
@@ -242,7 +242,7 @@ class TrialRunner:
 
     def _follow(self, book: TrialBook, sink: TrialSink) -> str:
         last_progress = time.monotonic()
-        learner_wait_since: float | None = None
+        last_step_done_since: float | None = None
         while True:
             reason = book.end_reason()
             if reason is not None:
@@ -263,12 +263,11 @@ class TrialRunner:
                 for record in book.pop_step_records():
                     sink.step_record(record)
                 sink.progress(book)
-            if book.waiting_for_learner_only:
-                learner_wait_since = learner_wait_since or now
-                if now - learner_wait_since > self.config.final_event_timeout_s:
-                    log.warning("trial %d: no LearnerEvent(step %d) from the learner within %.0f s after the last "
-                                "step; ending the trial anyway", book.spec.trial, book.terminal[0] + 1,
-                                self.config.final_event_timeout_s)
+            if book.waiting_after_last_step:
+                last_step_done_since = last_step_done_since or now
+                if now - last_step_done_since > self.config.final_event_timeout_s:
+                    log.warning("trial %d: no %s within %.0f s after the last step; ending the trial anyway",
+                                book.spec.trial, book.waiting_for(), self.config.final_event_timeout_s)
                     return book.terminal[1]
             if now - last_progress > self.config.stall_timeout_s:
                 log.error("trial %d aborted: nothing new for %.0f s at step %d; waiting for %s. Services: %s",
