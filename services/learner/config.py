@@ -103,6 +103,23 @@ class ReflexConfig:
     #: travel this far (m) is taken: short enough to turn through a door beside the robot, long enough not
     #: to turn into the wall it follows (about its distance from it, plus the lookahead).
     follow_open_m: Positive = 0.9
+    #: [ours] what leads while the follower does: "map", the shortest way to the goal through what this
+    #: trial has not found blocked (trial_map.py: planning with the free-space assumption), with the hand
+    #: rule where that way has no safe step; "boundary", the hand rule and DistBug's leave rule alone
+    #: (boundary.py). Chosen on training worlds: docs/notes/2026-12-21-trial-map.md.
+    follower: Literal["boundary", "map"] = "map"
+    #: the trial map's cells (m) and how far a sonar range counts as an echo (m; the infrared's always does)
+    map_cell_m: Positive = 0.1
+    map_sonar_seen_m: Positive = 2.5
+    #: the map's way keeps the centre radius + map_margin_m off every infrared echo, and weighs each cell
+    #: within map_soft_margin_m beyond that up to 1 + map_soft_weight (a door is passed down its middle);
+    #: a cell that near a sonar echo alone costs map_sonar_weight more (a phantom must not close a door)
+    map_margin_m: NonNegative = 0.12
+    map_soft_margin_m: Positive = 0.3
+    map_soft_weight: NonNegative = 4.0
+    map_sonar_weight: NonNegative = 20.0
+    #: how far beyond what it holds, the robot and the goal the map extends (m): free until seen
+    map_pad_m: Positive = 1.5
 
 
 @validated

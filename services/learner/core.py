@@ -37,8 +37,9 @@ from services.learner.reflexes import (
     unwrap_goal_turn,
 )
 from services.learner.shortcuts import shortcut_directions
+from services.learner.trial_map import TrialMap, descend
 from services.robot import NOMAD, wrap_deg
-from services.sensing.core import SensingConfig
+from services.sensing.core import SensingConfig, decode_ir, decode_sonar
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,7 @@ class _Trial:
     remembered: np.ndarray | None = None  # those of the steps before this one, in this step's goal frame
     boundary: BoundaryFollower | None = None  # [ours] services/learner/boundary.py
     follow: int | None = None  # the boundary follower's direction for this step, None when it does not lead
+    map: TrialMap | None = None  # [ours] services/learner/trial_map.py (reflex.follower "map")
 
 
 class Learner:
@@ -167,8 +169,15 @@ class Learner:
 
     def _new_trial(self) -> _Trial:
         cfg = self.config
-        return _Trial(boundary=BoundaryFollower(cfg.reflex),
+        return _Trial(boundary=BoundaryFollower(cfg.reflex), map=self._trial_map(),
                       loops=LoopEscape(cfg.loop_radius_m, cfg.loop_min_steps, cfg.escape_steps))
+
+    def _trial_map(self) -> TrialMap | None:
+        """[ours] The trial map, when the boundary follower leads by it (ReflexConfig.follower "map")."""
+        cfg = self.config.reflex
+        if cfg.follower != "map" or cfg.follow_after_steps <= 0:
+            return None
+        return TrialMap.from_config(cfg, ir_seen_m=0.97 * self.sensing.ir_max_m)  # where sensing trusts the infrared
 
     def end_trial(self) -> None:
         """The trial is over (goal, step limit or abort): forget the step in flight."""
@@ -196,6 +205,10 @@ class Learner:
             loops.watch((obs.odom[0], obs.odom[1]))
         if self.config.reflex.echo_memory_steps > 0:
             self._remember_echoes(x, obs)
+        if trial.map is not None:
+            bearings = obs.goal_bearing_deg + np.arange(self.config.n_directions) * self.config.direction_step_deg
+            n = self.config.n_directions
+            trial.map.see(obs.odom[:2], bearings, decode_ir(x[:n], self.sensing), decode_sonar(x[n:2 * n], self.sensing))
         pending = trial.pending
         if feedback is None or pending is None:
             trial.follow = self._follow(x, obs) if act else None
@@ -209,6 +222,8 @@ class Learner:
             trial.bumps = [(bx, by, h, left - 1) for bx, by, h, left in trial.bumps if left > 1]
             if feedback.collision and self.config.reflex.bump_memory_steps > 0:
                 trial.bumps.append((*obs.odom, self.config.reflex.bump_memory_steps))
+            if feedback.collision and trial.map is not None:
+                trial.map.bump(obs.odom[:2], obs.odom[2])
             trial.follow = self._follow(x, obs) if act and not feedback.goal_reached else None
             at_goal = feedback.goal_reached
             # b_i: the value of where the action led. At the goal it is 0 (section V.C).
@@ -337,8 +352,16 @@ class Learner:
         allowed = ~self._unsafe(x, obs, remembered=True)
         if self.config.reflex.collision_memory and trial.collided_direction is not None:
             allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
-        return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg,
-                                        obs.goal_distance_m, obs.odom[:2], trial.goal_turn)
+        free = self._free(x, trial.remembered)
+        if trial.map is not None:
+            # the map keeps the body margin_m off what it saw; the step must keep as much off what is seen now
+            step_free = corridor_free(ranges_from_situation(x, self.sensing), trial.map.margin_m,
+                                      remembered=trial.remembered)
+            way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
+                          allowed & (step_free >= NOMAD.step_m))
+            if way is not None:
+                return way
+        return boundary.direction(free, allowed, obs.travel_deg, obs.goal_distance_m, obs.odom[:2], trial.goal_turn)
 
     def _reflex_direction(self, x: np.ndarray, obs: Observation, unsafe: np.ndarray | None = None) -> int:
         """The reflex's choice (the boundary follower's while it leads); ``unsafe`` defaults to this trial's

@@ -1,0 +1,201 @@
+"""[ours] The trial map: the boundary follower's memory of where this trial's walls are.
+
+The boundary follower (boundary.py) keeps no map: round a wall island, or through a door it came in
+by, its hand rule can lead it in circles, and its leave rule measures progress against one hit point.
+The textbook remedy with a guarantee is *planning with the free-space assumption* (Stentz's D*;
+Koenig and Likhachev, "Fast replanning for navigation in unknown terrain", 2005): treat every place
+not yet seen blocked as free, take the shortest way to the goal, and replan when the sensors show the
+way blocked. Every replan adds an obstacle that was not known, so in a finite world the robot reaches
+the goal wherever a path exists (for exact sensing and position; here the positions are dead
+reckoning, and the trial's drift is centimetres: ``max_belief_error_m`` in the trial rows).
+
+What goes into the map, all in the odometry frame, for one trial only (the network carries what is
+learnt from trial to trial; the map is the reflexes' short-term memory, like the bump memory):
+
+* **infrared echoes** (``ranges`` below ``ir_seen_m``): the infrared is the precise near sensor. A sonar
+  echo is not used: the sonar places it on its beam's axis wherever in the 22.5 deg beam the reflector
+  is, so a jamb seen obliquely would put a phantom wall across a doorway (echoes.py says the same).
+  Each ray that passes a cell without an echo takes one hit back, so a stray echo does not wall a
+  door up for good.
+* **bumps**: where the front of the body was when a step collided: what the rangers cannot see (the
+  door posts). Rays pass through those, so a bump is never taken back.
+
+:meth:`TrialMap.cost_to_go` is the length of the shortest way from a point to the goal that keeps the
+body's centre ``radius_m + margin_m`` from every infrared echo (``radius_m`` from a bump), with each cell's length
+weighed up within ``soft_margin_m`` of one (the way through a door runs down its middle). Pure: numpy
+and scipy, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from services.learner.config import ReflexConfig
+from services.robot import NOMAD
+
+_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
+
+
+@dataclass
+class TrialMap:
+    """One trial's obstacle cells (module docstring). :meth:`see` every step, :meth:`bump` on a collision,
+    :meth:`cost_to_go` when the follower asks for a way."""
+
+    cell_m: float = 0.1
+    ir_seen_m: float = 0.58  # an infrared range below this is an echo (sensing trusts it below 0.97 x 0.6 m)
+    sonar_seen_m: float = 2.5  # a sonar range below this is an echo
+    margin_m: float = 0.12  # the body's centre keeps radius + this from every infrared echo
+    soft_margin_m: float = 0.3  # beyond that, cells within this are weighed up (to 1 + soft_weight)
+    soft_weight: float = 4.0
+    sonar_weight: float = 20.0  # a cell this near a sonar echo (and no infrared one) costs this much more
+    pad_m: float = 1.5  # the map's extent beyond what it holds, the robot and the goal
+    radius_m: float = NOMAD.radius_m
+    ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
+    sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
+    bumps: set[tuple[int, int]] = field(default_factory=set)
+    _field: tuple[tuple[int, int], tuple[int, int], np.ndarray] | None = None  # origin, goal cell, cost-to-go
+    _changed: bool = True
+
+    @classmethod
+    def from_config(cls, config: ReflexConfig, ir_seen_m: float) -> TrialMap:
+        return cls(cell_m=config.map_cell_m, ir_seen_m=ir_seen_m, sonar_seen_m=config.map_sonar_seen_m,
+                   margin_m=config.map_margin_m, soft_margin_m=config.map_soft_margin_m,
+                   soft_weight=config.map_soft_weight, sonar_weight=config.map_sonar_weight, pad_m=config.map_pad_m)
+
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor(x / self.cell_m), math.floor(y / self.cell_m)
+
+    def see(self, xy: tuple[float, float], bearing_deg: np.ndarray, ir_m: np.ndarray, sonar_m: np.ndarray) -> None:
+        """One step's rangers: ``ir_m`` and ``sonar_m`` (m from the body's surface) along the absolute
+        bearings ``bearing_deg`` (odometry frame), seen from the centre at ``xy``."""
+        self._body(xy)
+        for bearing, ir, sonar in zip(np.radians(bearing_deg), np.asarray(ir_m, dtype=float),
+                                      np.asarray(sonar_m, dtype=float), strict=True):
+            c, s = math.cos(bearing), math.sin(bearing)
+            self._ray(self.ir, xy, c, s, ir, self.ir_seen_m)
+            self._ray(self.sonar, xy, c, s, sonar, self.sonar_seen_m)
+
+    def _body(self, xy: tuple[float, float]) -> None:
+        """The body stands at ``xy``: nothing is within its radius (less a cell for dead reckoning's drift).
+        This takes back a bump placed on the wrong side of the body, and a phantom echo in a doorway."""
+        r = self.radius_m - self.cell_m
+        reach = math.ceil(r / self.cell_m)
+        cx, cy = self.cell(*xy)
+        for dx in range(-reach, reach + 1):
+            for dy in range(-reach, reach + 1):
+                cell = (cx + dx, cy + dy)
+                if math.hypot(dx, dy) * self.cell_m <= r and (
+                        self.ir.pop(cell, 0) > 0 or self.sonar.pop(cell, 0) > 0 or cell in self.bumps):
+                    self.bumps.discard(cell)
+                    self._changed = True
+
+    def _ray(self, evidence: dict[tuple[int, int], int], xy, c: float, s: float, r: float, seen_m: float) -> None:
+        """One ray: a hit where it ended (if nearer than ``seen_m``), one hit taken back from each cell it
+        passed."""
+        hit = r < seen_m
+        reach = self.radius_m + (r if hit else seen_m)
+        end = self.cell(xy[0] + reach * c, xy[1] + reach * s)
+        for d in np.arange(self.radius_m, reach - self.cell_m, self.cell_m / 2.0):
+            cell = self.cell(xy[0] + d * c, xy[1] + d * s)
+            if cell != end and evidence.get(cell, 0) > 0:
+                evidence[cell] -= 1
+                self._changed = True
+        if hit:
+            evidence[end] = evidence.get(end, 0) + 1
+            self._changed = True
+
+    def bump(self, xy: tuple[float, float], heading_deg: float) -> None:
+        """A step toward ``heading_deg`` collided with the body's centre at ``xy``: something is at its front."""
+        h = math.radians(heading_deg)
+        reach = self.radius_m + self.cell_m / 2.0
+        self.bumps.add(self.cell(xy[0] + reach * math.cos(h), xy[1] + reach * math.sin(h)))
+        self._changed = True
+
+    def obstacles(self) -> list[tuple[int, int]]:
+        return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
+
+    def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float]) -> np.ndarray:
+        """The length (m, weighed) of the shortest way from each of ``points`` ((m, 2), odometry frame) to
+        ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
+        (the map's extent covers it)."""
+        origin, field_ = self._cost_field(goal, robot, points)
+        rc = np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < field_.shape[0]) & (rc[:, 1] >= 0) & (rc[:, 1] < field_.shape[1])
+        out = np.full(len(rc), np.inf)
+        out[inside] = field_[rc[inside, 0], rc[inside, 1]]
+        return out
+
+    def _cost_field(self, goal, robot, points) -> tuple[tuple[int, int], np.ndarray]:
+        goal_cell = self.cell(*goal)
+        if self._field is not None and not self._changed and self._field[1] == goal_cell:
+            origin, _, field_ = self._field
+            rc = np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
+            if rc.min() >= 0 and np.all(rc < np.asarray(field_.shape)):
+                return origin, field_
+        seen = sorted(c for c, n in self.ir.items() if n > 0)
+        soft = sorted(c for c, n in self.sonar.items() if n > 0)
+        known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
+        pad = math.ceil(self.pad_m / self.cell_m)
+        lo, hi = known.min(axis=0) - pad, known.max(axis=0) + pad + 1
+        origin = (int(lo[0]), int(lo[1]))
+        reach = self.radius_m + self.margin_m
+        seen_clearance = self._clearance(seen, lo, hi)
+        # a bump (a door post, which stands inside a door's jambs) keeps only the body's radius off, or a door
+        # whose posts were both hit would close
+        blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m + self.cell_m)
+        blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
+        near = np.clip((reach + self.soft_margin_m - seen_clearance) / self.soft_margin_m, 0.0, 1.0)
+        # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
+        weight = 1.0 + self.soft_weight * near + self.sonar_weight * (self._clearance(soft, lo, hi) < reach)
+        field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
+        self._field, self._changed = (origin, goal_cell, field_), False
+        return origin, field_
+
+    def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Each cell's distance (m) to the nearest of ``cells``, over the box ``lo``..``hi``."""
+        occupied = np.zeros(tuple(hi - lo), dtype=bool)
+        if not cells:
+            return np.full(occupied.shape, np.inf)
+        at = np.asarray(cells, dtype=int) - lo
+        occupied[at[:, 0], at[:, 1]] = True
+        return distance_transform_edt(~occupied) * self.cell_m
+
+
+def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, int], cell_m: float) -> np.ndarray:
+    """Dijkstra from ``source`` over the 8-connected free cells; an edge costs its length times the mean of
+    its two cells' weights."""
+    h, w = blocked.shape
+    index = np.arange(h * w).reshape(h, w)
+    rows, cols, costs = [], [], []
+    for dr, dc in _NEIGHBOURS:
+        a = (slice(0, h - dr), slice(max(0, -dc), w - max(0, dc)))
+        b = (slice(dr, h), slice(max(0, dc), w - max(0, -dc)))
+        ok = ~blocked[a] & ~blocked[b]
+        rows.append(index[a][ok])
+        cols.append(index[b][ok])
+        costs.append(math.hypot(dr, dc) * cell_m * 0.5 * (weight[a][ok] + weight[b][ok]))
+    graph = coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+    return dijkstra(graph.tocsr(), directed=False, indices=index[source]).reshape(h, w)
+
+
+def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
+            safe: np.ndarray, step_m: float = NOMAD.step_m) -> int | None:
+    """The safe direction index (goal-relative, as in reflexes.py) whose next step lands where the way to
+    the goal is shortest on ``trial_map``; None when no safe step leads anywhere (the boundary follower's
+    own rule then)."""
+    n = len(safe)
+    b = math.radians(goal_bearing_deg)
+    goal = (xy[0] + goal_distance_m * math.cos(b), xy[1] + goal_distance_m * math.sin(b))
+    angles = b + np.arange(n) * 2.0 * math.pi / n
+    ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
+    cost = trial_map.cost_to_go(goal, ahead, xy)
+    cost[~safe] = np.inf
+    if not np.isfinite(cost).any():
+        return None
+    return int(np.argmin(cost))

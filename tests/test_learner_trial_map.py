@@ -1,0 +1,67 @@
+"""The trial map (services/learner/trial_map.py): what goes in, what comes back out, and the way it finds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.learner.trial_map import TrialMap, descend
+
+NONE = 9.0  # a range beyond what either ranger counts as an echo
+BEARINGS = np.arange(16) * 22.5
+
+
+def _wall(trial_map: TrialMap, x: float, ys, sensor: str = "ir") -> None:
+    """Echoes of a wall at x = ``x`` (cells at each of ``ys``), written as the rangers would leave them."""
+    for y in ys:
+        cell = trial_map.cell(x, y)
+        getattr(trial_map, sensor)[cell] = 1
+    trial_map._changed = True
+
+
+def test_an_empty_map_gives_the_straight_way_and_the_step_toward_the_goal():
+    m = TrialMap()
+    cost = m.cost_to_go((3.0, 0.0), np.array([[0.0, 0.0], [1.0, 0.0]]), (0.0, 0.0))
+    assert cost == pytest.approx([3.0, 2.0], abs=0.15)
+    assert descend(m, (0.0, 0.0), 0.0, 3.0, np.ones(16, dtype=bool)) == 0
+
+
+def test_a_wall_seen_by_the_infrared_is_gone_round_through_its_gap():
+    m = TrialMap()
+    _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the way, open above y = 1.5
+    [around] = m.cost_to_go((3.0, 0.0), np.array([[0.0, 0.0]]), (0.0, 0.0))
+    assert around > 3.0 + 0.5  # the way bends round the wall's end
+    step = descend(m, (0.0, 0.0), 0.0, 3.0, np.ones(16, dtype=bool))
+    assert step in (1, 2, 3)  # turned toward the gap (counter-clockwise of the goal)
+
+
+def test_a_sonar_echo_alone_costs_but_never_blocks():
+    m = TrialMap()
+    _wall(m, 1.5, np.arange(-3.0, 3.0, 0.1), sensor="sonar")  # a phantom wall, as a jamb seen obliquely makes
+    [through] = m.cost_to_go((3.0, 0.0), np.array([[0.0, 0.0]]), (0.0, 0.0))
+    assert math.isfinite(through) and through > 3.0 + m.sonar_weight * 0.2
+
+
+def test_rays_take_back_a_stray_echo_but_not_a_bump_and_the_body_takes_back_both():
+    m = TrialMap()
+    ahead = np.full(16, NONE)
+    ahead[0] = 0.3  # an infrared echo 0.3 m ahead of the body, along bearing 0
+    m.see((0.0, 0.0), BEARINGS, ahead, np.full(16, NONE))
+    echo = m.cell(m.radius_m + 0.3, 0.0)
+    assert m.ir[echo] == 1
+    m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # seen through next time
+    assert m.ir[echo] == 0 and m.obstacles() == []
+    m.bump((0.0, 0.0), 0.0)  # something the rangers cannot see at the front of the body
+    post = m.obstacles()
+    assert len(post) == 1
+    m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))
+    assert m.obstacles() == post  # the rays pass through a door post: a bump stays
+    m.see((m.radius_m, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # the body stands there now
+    assert m.obstacles() == []
+
+
+def test_no_safe_step_that_leads_anywhere_gives_none():
+    m = TrialMap()
+    assert descend(m, (0.0, 0.0), 0.0, 3.0, np.zeros(16, dtype=bool)) is None
