@@ -126,6 +126,8 @@ class _Pending:
 
 @dataclass
 class _Trial:
+    boundary: BoundaryFollower  # [ours] services/learner/boundary.py
+    loops: LoopEscape  # [ours] services/learner/loops.py
     path: list[tuple[int, float]] = field(default_factory=list)  # <j(t), z(t+1)> pairs (VI.D)
     pending: _Pending | None = None
     collided_direction: int | None = None
@@ -135,13 +137,11 @@ class _Trial:
     #: the decision that entered the current module's region, while the stay lasts (config.explore_per_visit)
     stay: _Pending | None = None
     goal_turn: float | None = None  # the goal's unwrapped angle from the travel direction (reflexes.py)
-    loops: LoopEscape | None = None  # [ours] services/learner/loops.py
     #: the learning steps of this trial: module, situation, odometry x, y and the goal's bearing (shortcuts)
     steps: list[tuple[int, np.ndarray, float, float, float]] = field(default_factory=list)
     #: the echoes of the last reflex.echo_memory_steps steps, odometry frame (services/learner/echoes.py)
     echoes: list[np.ndarray] = field(default_factory=list)
     remembered: np.ndarray | None = None  # those of the steps before this one, in this step's goal frame
-    boundary: BoundaryFollower | None = None  # [ours] services/learner/boundary.py
     follow: int | None = None  # the boundary follower's direction for this step, None when it does not lead
     map: TrialMap | None = None  # [ours] services/learner/trial_map.py (reflex.follower "map")
 
@@ -194,37 +194,14 @@ class Learner:
         """Learn from the last step (if ``feedback``) and, if ``act``, choose the next action."""
         x = np.asarray(obs.x, dtype=float)
         trial = self._trial
-        trial.goal_turn = unwrap_goal_turn(trial.goal_turn, obs.travel_deg, self.config.reflex.goal_turn_limit_deg)
-        if abs(trial.goal_turn) > 180.0 and self._safe(x, 0):
-            # more than half a turn round an obstacle, and the way to the goal is free: nothing left to
-            # go round (without this, a robot that circled the goal would "unwind" by driving away)
-            trial.goal_turn = float(wrap_deg(-obs.travel_deg))
-        loops = trial.loops
-        assert loops is not None  # _new_trial gives every trial its loop watch
-        if act and self.learning and self.config.escape_steps > 0:
-            loops.watch((obs.odom[0], obs.odom[1]))
-        if self.config.reflex.echo_memory_steps > 0:
-            self._remember_echoes(x, obs)
-        if trial.map is not None:
-            bearings = obs.goal_bearing_deg + np.arange(self.config.n_directions) * self.config.direction_step_deg
-            n = self.config.n_directions
-            trial.map.see(obs.odom[:2], bearings, decode_ir(x[:n], self.sensing), decode_sonar(x[n:2 * n], self.sensing))
         pending = trial.pending
-        if feedback is None or pending is None:
-            trial.follow = self._follow(x, obs) if act else None
+        self._remember(x, obs, feedback if pending is not None else None, act)
         learning = Learning()
         decision: Decision | None = None
         grew = goal_update = False
 
         if feedback is not None and pending is not None:
             trial.pending = None  # consumed: a reflex chosen below sets the next one
-            trial.collided_direction = self._direction_index(pending) if feedback.collision else None
-            trial.bumps = [(bx, by, h, left - 1) for bx, by, h, left in trial.bumps if left > 1]
-            if feedback.collision and self.config.reflex.bump_memory_steps > 0:
-                trial.bumps.append((*obs.odom, self.config.reflex.bump_memory_steps))
-            if feedback.collision and trial.map is not None:
-                trial.map.bump(obs.odom[:2], obs.odom[2])
-            trial.follow = self._follow(x, obs) if act and not feedback.goal_reached else None
             at_goal = feedback.goal_reached
             # b_i: the value of where the action led. At the goal it is 0 (section V.C).
             i: int | None = None
@@ -263,15 +240,12 @@ class Learner:
             if at_goal:
                 act = False
 
-        if act and decision is None and self.learning and loops.leads:
-            # [ours] the robot came back where it was: the reflexes take over for a few steps, whatever
-            # the modules say here (the network grows, as for unexperienced situations)
-            decision, grew = self._reflex_step(x, obs, Classification.none(), reason="loop_escape")
+        if act and decision is None and (takeover := self._takeover()) is not None:
+            # [ours] the reflexes lead, whatever the modules say here (the network grows, as for
+            # unexperienced situations)
+            decision, grew = self._reflex_step(x, obs, Classification.none(), reason=takeover)
         if decision is not None and decision.source == "reflex":
-            loops.spend()  # a reflex step, here or for an unexperienced situation (VI.A above)
-        if act and decision is None and trial.follow is not None:
-            # [ours] no progress toward the goal: the boundary follower leads, whatever the modules say here
-            decision, grew = self._reflex_step(x, obs, Classification.none(), reason="boundary")
+            trial.loops.spend()  # a reflex step, of the escape or for an unexperienced situation (VI.A above)
         if act and decision is None:
             cls = self.net.classify(x)
             if cls.winner is None:
@@ -285,6 +259,48 @@ class Learner:
         else:
             trial.pending = None
         return Outcome(decision, learning, grew, goal_update)
+
+    def _remember(self, x: np.ndarray, obs: Observation, feedback: Feedback | None, act: bool) -> None:
+        """[ours] What this trial remembers of the step, before anyone decides: the goal's unwrapped turn
+        (reflexes.py), the loop watch (loops.py), the echo memory (echoes.py), the trial map
+        (trial_map.py), the bump memory and the boundary follower's watch (boundary.py). ``feedback``: the
+        last step's, if it had a decision."""
+        trial = self._trial
+        trial.goal_turn = unwrap_goal_turn(trial.goal_turn, obs.travel_deg, self.config.reflex.goal_turn_limit_deg)
+        if abs(trial.goal_turn) > 180.0 and self._safe(x, 0):
+            # more than half a turn round an obstacle, and the way to the goal is free: nothing left to
+            # go round (without this, a robot that circled the goal would "unwind" by driving away)
+            trial.goal_turn = float(wrap_deg(-obs.travel_deg))
+        if act and self.learning and self.config.escape_steps > 0:
+            trial.loops.watch((obs.odom[0], obs.odom[1]))
+        if self.config.reflex.echo_memory_steps > 0:
+            self._remember_echoes(x, obs)
+        if trial.map is not None:
+            n = self.config.n_directions
+            bearings = obs.goal_bearing_deg + np.arange(n) * self.config.direction_step_deg
+            trial.map.see(obs.odom[:2], bearings, decode_ir(x[:n], self.sensing), decode_sonar(x[n:2 * n], self.sensing))
+        if feedback is None:
+            trial.follow = self._follow(x, obs) if act else None
+            return
+        assert trial.pending is not None  # feedback is passed only for a step that had a decision
+        trial.collided_direction = self._direction_index(trial.pending) if feedback.collision else None
+        trial.bumps = [(bx, by, h, left - 1) for bx, by, h, left in trial.bumps if left > 1]
+        if feedback.collision and self.config.reflex.bump_memory_steps > 0:
+            trial.bumps.append((*obs.odom, self.config.reflex.bump_memory_steps))
+        if feedback.collision and trial.map is not None:
+            trial.map.bump(obs.odom[:2], obs.odom[2])
+        trial.follow = self._follow(x, obs) if act and not feedback.goal_reached else None
+
+    def _takeover(self) -> DecisionReason | None:
+        """[ours] Whether one of our mechanisms hands this step to the reflexes whatever the modules say: the
+        loop escape (the robot came back where it was: loops.py), else the boundary follower (no progress
+        toward the goal: boundary.py)."""
+        trial = self._trial
+        if self.learning and trial.loops.leads:
+            return "loop_escape"
+        if trial.follow is not None:
+            return "boundary"
+        return None
 
     def _vetted(self, x: np.ndarray, obs: Observation, cls: Classification,
                 decision: Decision) -> tuple[Decision, bool]:
@@ -346,7 +362,6 @@ class Learner:
         """[ours] The boundary follower's direction for this step, or None (services/learner/boundary.py)."""
         trial = self._trial
         boundary = trial.boundary
-        assert boundary is not None  # _new_trial gives every trial its follower
         if not boundary.watch(obs.goal_distance_m, obs.odom[:2]):
             return None  # the others lead: what the follower would sense is not needed
         allowed = ~self._unsafe(x, obs, remembered=True)
@@ -393,8 +408,7 @@ class Learner:
         r = self._reflex_direction(x, obs, unsafe)
         b_est = self._estimate_b(x, obs, r)
         source = "reflex"
-        loops = self._trial.loops
-        if self.config.grow_from_neighbours and not (loops is not None and loops.leads):
+        if self.config.grow_from_neighbours and not self._trial.loops.leads:
             # [ours] IV.B's neighbours in V.A (config.grow_from_neighbours): next to a free exemplar, a
             # neighbouring module clearly better than where the reflex's move is estimated to lead lends its
             # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
