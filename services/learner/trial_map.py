@@ -117,6 +117,13 @@ class TrialMap:
         self.bumps.add(self.cell(xy[0] + reach * math.cos(h), xy[1] + reach * math.sin(h)))
         self._changed = True
 
+    def forget(self) -> None:
+        """Everything the map holds, gone (:func:`descend`, when the map walls the robot in)."""
+        self.ir.clear()
+        self.sonar.clear()
+        self.bumps.clear()
+        self._changed = True
+
     def obstacles(self) -> list[tuple[int, int]]:
         return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
 
@@ -148,7 +155,7 @@ class TrialMap:
         seen_clearance = self._clearance(seen, lo, hi)
         # a bump (a door post, which stands inside a door's jambs) keeps only the body's radius off, or a door
         # whose posts were both hit would close
-        blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m + self.cell_m)
+        blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
         near = np.clip((reach + self.soft_margin_m - seen_clearance) / self.soft_margin_m, 0.0, 1.0)
         # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
@@ -195,6 +202,11 @@ def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: floa
     angles = b + np.arange(n) * 2.0 * math.pi / n
     ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
     cost = trial_map.cost_to_go(goal, ahead, xy)
+    if not np.isfinite(cost).any():
+        # no way from anywhere here: the map walls the robot in, which the world does not (the robot got
+        # here). Dead reckoning drifted between the walls it holds; start it afresh from what is seen now.
+        trial_map.forget()
+        cost = trial_map.cost_to_go(goal, ahead, xy)
     cost[~safe] = np.inf
     if not np.isfinite(cost).any():
         return None
