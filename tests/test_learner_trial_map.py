@@ -65,3 +65,17 @@ def test_rays_take_back_a_stray_echo_but_not_a_bump_and_the_body_takes_back_both
 def test_no_safe_step_that_leads_anywhere_gives_none():
     m = TrialMap()
     assert descend(m, (0.0, 0.0), 0.0, 3.0, np.zeros(16, dtype=bool)) is None
+
+
+def test_a_map_that_walls_the_robot_in_is_forgotten_and_the_way_found_again():
+    """Dead reckoning drifts between walls seen early and late in a trial; a map that closes every way
+    from where the robot stands is wrong (the robot got there), so it starts afresh."""
+    m = TrialMap()
+    for x in np.arange(-1.0, 1.05, 0.1):  # a box of infrared echoes round the robot
+        for y in (-1.0, 1.0):
+            m.ir[m.cell(x, y)] = m.ir[m.cell(y, x)] = 1
+    m._changed = True
+    [walled] = m.cost_to_go((3.0, 0.0), np.array([[0.0, 0.0]]), (0.0, 0.0))
+    assert walled == math.inf
+    assert descend(m, (0.0, 0.0), 0.0, 3.0, np.ones(16, dtype=bool)) == 0  # straight for the goal again
+    assert m.obstacles() == []
