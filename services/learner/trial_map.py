@@ -7,23 +7,27 @@ Koenig and Likhachev, "Fast replanning for navigation in unknown terrain", 2005)
 not yet seen blocked as free, take the shortest way to the goal, and replan when the sensors show the
 way blocked. Every replan adds an obstacle that was not known, so in a finite world the robot reaches
 the goal wherever a path exists (for exact sensing and position; here the positions are dead
-reckoning, and the trial's drift is centimetres: ``max_belief_error_m`` in the trial rows).
+reckoning, which can drift half a metre over a long trial: ``max_belief_error_m`` in the trial rows).
 
 What goes into the map, all in the odometry frame, for one trial only (the network carries what is
 learnt from trial to trial; the map is the reflexes' short-term memory, like the bump memory):
 
-* **infrared echoes** (``ranges`` below ``ir_seen_m``): the infrared is the precise near sensor. A sonar
-  echo is not used: the sonar places it on its beam's axis wherever in the 22.5 deg beam the reflector
-  is, so a jamb seen obliquely would put a phantom wall across a doorway (echoes.py says the same).
-  Each ray that passes a cell without an echo takes one hit back, so a stray echo does not wall a
-  door up for good.
+* **infrared echoes** (ranges below ``ir_seen_m``): the precise near sensor. They block.
+* **sonar echoes** (below ``sonar_seen_m``): they only cost (``sonar_weight``). The sonar places its
+  echo on its beam's axis wherever in the 22.5 deg beam the reflector is, so a jamb seen obliquely
+  puts a phantom across a doorway (echoes.py says the same); a cost lets the robot go and look.
+* Each ray that passes a cell without an echo takes one of its hits back, and the body's own footprint
+  clears the map, so a stray echo does not wall a door up for good.
 * **bumps**: where the front of the body was when a step collided: what the rangers cannot see (the
-  door posts). Rays pass through those, so a bump is never taken back.
+  door posts). Rays pass through those, so only the body takes a bump back.
+* A map that walls the robot in is forgotten (:func:`descend`): the robot got there, so dead reckoning
+  drifted between the walls it holds.
 
 :meth:`TrialMap.cost_to_go` is the length of the shortest way from a point to the goal that keeps the
-body's centre ``radius_m + margin_m`` from every infrared echo (``radius_m`` from a bump), with each cell's length
-weighed up within ``soft_margin_m`` of one (the way through a door runs down its middle). Pure: numpy
-and scipy, no clock.
+body's centre ``radius_m + margin_m`` from every infrared echo (``radius_m`` from a bump), with each
+cell's length weighed up within ``soft_margin_m`` of one (the way through a door runs down its middle).
+The constants are ReflexConfig's ``map_*`` (docs/notes/2026-12-21-trial-map.md). Pure: numpy and
+scipy, no clock.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from services.learner.config import ReflexConfig
 from services.robot import NOMAD
 
 _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
+_DEFAULT = ReflexConfig()
 
 
 @dataclass
@@ -47,14 +52,14 @@ class TrialMap:
     """One trial's obstacle cells (module docstring). :meth:`see` every step, :meth:`bump` on a collision,
     :meth:`cost_to_go` when the follower asks for a way."""
 
-    cell_m: float = 0.1
+    cell_m: float = _DEFAULT.map_cell_m
     ir_seen_m: float = 0.58  # an infrared range below this is an echo (sensing trusts it below 0.97 x 0.6 m)
-    sonar_seen_m: float = 2.5  # a sonar range below this is an echo
-    margin_m: float = 0.12  # the body's centre keeps radius + this from every infrared echo
-    soft_margin_m: float = 0.3  # beyond that, cells within this are weighed up (to 1 + soft_weight)
-    soft_weight: float = 4.0
-    sonar_weight: float = 20.0  # a cell this near a sonar echo (and no infrared one) costs this much more
-    pad_m: float = 1.5  # the map's extent beyond what it holds, the robot and the goal
+    sonar_seen_m: float = _DEFAULT.map_sonar_seen_m
+    margin_m: float = _DEFAULT.map_margin_m
+    soft_margin_m: float = _DEFAULT.map_soft_margin_m
+    soft_weight: float = _DEFAULT.map_soft_weight
+    sonar_weight: float = _DEFAULT.map_sonar_weight
+    pad_m: float = _DEFAULT.map_pad_m
     radius_m: float = NOMAD.radius_m
     ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
