@@ -33,6 +33,7 @@ from services.learner.reflexes import (
     bump_blocked,
     choose_reflex,
     corridor_free,
+    ir_seen_m,
     ranges_from_situation,
     unwrap_goal_turn,
 )
@@ -177,7 +178,7 @@ class Learner:
         cfg = self.config.reflex
         if cfg.follower != "map" or cfg.follow_after_steps <= 0:
             return None
-        return TrialMap.from_config(cfg, ir_seen_m=0.97 * self.sensing.ir_max_m)  # where sensing trusts the infrared
+        return TrialMap.from_config(cfg, ir_seen_m=ir_seen_m(self.sensing))
 
     def end_trial(self) -> None:
         """The trial is over (goal, step limit or abort): forget the step in flight."""
@@ -367,16 +368,15 @@ class Learner:
         allowed = ~self._unsafe(x, obs, remembered=True)
         if self.config.reflex.collision_memory and trial.collided_direction is not None:
             allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
-        free = self._free(x, trial.remembered)
         if trial.map is not None:
             # the map keeps the body margin_m off what it saw; the step must keep as much off what is seen now
-            step_free = corridor_free(ranges_from_situation(x, self.sensing), trial.map.margin_m,
-                                      remembered=trial.remembered)
+            step_free = self._free(x, trial.remembered, margin_m=trial.map.margin_m)
             way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
                           allowed & (step_free >= NOMAD.step_m))
             if way is not None:
                 return way
-        return boundary.direction(free, allowed, obs.travel_deg, obs.goal_distance_m, obs.odom[:2], trial.goal_turn)
+        return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg, obs.goal_distance_m,
+                                  obs.odom[:2], trial.goal_turn)
 
     def _reflex_direction(self, x: np.ndarray, obs: Observation, unsafe: np.ndarray | None = None) -> int:
         """The reflex's choice (the boundary follower's while it leads); ``unsafe`` defaults to this trial's
@@ -440,11 +440,11 @@ class Learner:
         m = int(cls.neighbours[np.argmax(self.net.b[cls.neighbours])])
         return m if self.net.b[m] > b + self.config.borrow_margin else None
 
-    def _free(self, x: np.ndarray, remembered: np.ndarray | None = None) -> np.ndarray:
-        """How far (m) the body widened by the reflexes' margin can travel along each of the 16 directions,
-        seeing the echoes of ``x`` and ``remembered`` ones (goal-relative positions, echoes.py)."""
-        return corridor_free(ranges_from_situation(x, self.sensing), self.config.reflex.margin_m,
-                             remembered=remembered)
+    def _free(self, x: np.ndarray, remembered: np.ndarray | None = None, margin_m: float | None = None) -> np.ndarray:
+        """How far (m) the body widened by ``margin_m`` (default: the reflexes' margin) can travel along each of
+        the 16 directions, seeing the echoes of ``x`` and ``remembered`` ones (goal-relative positions, echoes.py)."""
+        margin = self.config.reflex.margin_m if margin_m is None else margin_m
+        return corridor_free(ranges_from_situation(x, self.sensing), margin, remembered=remembered)
 
     def _safe(self, x: np.ndarray, direction: int) -> bool:
         """The reflexes' test (ii): the widened body can travel lookahead_m along ``direction``."""

@@ -48,6 +48,11 @@ _PHI = np.abs(((_IDX[None, :] - _IDX[:, None]) * STEP_DEG + 180.0) % 360.0 - 180
 _UNIT = np.stack([np.cos(np.radians(_IDX * STEP_DEG)), np.sin(np.radians(_IDX * STEP_DEG))], axis=1)
 
 
+def ir_seen_m(sensing: SensingConfig = _SENSING) -> float:
+    """An infrared range below this is an echo; at the maximum (less its noise) it sees nothing."""
+    return sensing.ir_max_m * 0.97
+
+
 def ranges_from_situation(x: np.ndarray, sensing: SensingConfig = _SENSING) -> np.ndarray:
     """Free range (m) along each of the 16 goal-relative directions, decoded from the situation.
 
@@ -59,7 +64,7 @@ def ranges_from_situation(x: np.ndarray, sensing: SensingConfig = _SENSING) -> n
     full = -math.expm1(-span / sensing.sonar_scale_m)
     coded = np.clip(np.asarray(x[N:2 * N]), 0.0, 1.0)
     sonar = sensing.sonar_min_m - sensing.sonar_scale_m * np.log1p(-coded * full)
-    sees = ir < sensing.ir_max_m * 0.97
+    sees = ir < ir_seen_m(sensing)
     return np.where(sees, np.minimum(ir, sonar), sonar)
 
 

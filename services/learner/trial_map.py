@@ -41,6 +41,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from services.learner.config import ReflexConfig
+from services.learner.reflexes import ir_seen_m
 from services.robot import NOMAD
 
 _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
@@ -53,7 +54,7 @@ class TrialMap:
     :meth:`cost_to_go` when the follower asks for a way."""
 
     cell_m: float = _DEFAULT.map_cell_m
-    ir_seen_m: float = 0.58  # an infrared range below this is an echo (sensing trusts it below 0.97 x 0.6 m)
+    ir_seen_m: float = ir_seen_m()
     sonar_seen_m: float = _DEFAULT.map_sonar_seen_m
     margin_m: float = _DEFAULT.map_margin_m
     soft_margin_m: float = _DEFAULT.map_soft_margin_m
@@ -137,17 +138,21 @@ class TrialMap:
         ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
         (the map's extent covers it)."""
         origin, field_ = self._cost_field(goal, robot, points)
-        rc = np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
-        inside = (rc[:, 0] >= 0) & (rc[:, 0] < field_.shape[0]) & (rc[:, 1] >= 0) & (rc[:, 1] < field_.shape[1])
+        rc = self._index(points, origin)
+        inside = np.all((rc >= 0) & (rc < np.asarray(field_.shape)), axis=1)
         out = np.full(len(rc), np.inf)
         out[inside] = field_[rc[inside, 0], rc[inside, 1]]
         return out
+
+    def _index(self, points: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
+        """The (m, 2) grid indices of ``points`` in a field whose cell (0, 0) is ``origin``."""
+        return np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
 
     def _cost_field(self, goal, robot, points) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
             origin, _, field_ = self._field
-            rc = np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
+            rc = self._index(points, origin)
             if rc.min() >= 0 and np.all(rc < np.asarray(field_.shape)):
                 return origin, field_
         seen = sorted(c for c, n in self.ir.items() if n > 0)

@@ -10,9 +10,11 @@ trial is over:
   ``reached`` is then judged on the truth, :mod:`services.evaluator.outcome`);
 * ``"step_limit"``: Reinforcement(t, n) came for the last allowed step (n + 1 >= max_steps);
 
-in both cases only once GroundTruth(t, n + 1), StepReport(t, n) and the learner's
+in both cases only once GroundTruth(t, n + 1), StepReport(t, n), the learner's
 LearnerEvent(t, n + 1) (it has learned from step n: the goal's backward update
-included) have arrived, so that ending the trial never cuts the learner short.
+included) and Situation(t, n + 1) with StepReport(t, n)'s odometry (where the robot
+ends up believing the goal, which the judgement reads) have arrived, so that ending
+the trial never cuts the learner short and the row does not depend on arrival order.
 """
 
 from __future__ import annotations
