@@ -34,9 +34,10 @@ Counters = dict[Annotated[str, Field(max_length=64)], Count]
 #: "grown_from_neighbour" (V.A with a neighbouring module's pa), "loop_escape", "remembered_bump" (the network's
 #: move went along one), "near_echo" (the network's move ran into an echo seen now or in the last steps),
 #: "own" (pa_j), "borrowed" (a neighbour's pa, IV.B), "stay" (the pa chosen on entering), "boundary" (the
-#: boundary follower leads: no progress toward the goal, services/learner/boundary.py)
+#: boundary follower leads: no progress toward the goal, services/learner/boundary.py), "map_guard" (the
+#: network's move strayed from the trial map's way to the goal: services/learner/trial_map.py)
 DecisionReason = Literal["", "unexperienced", "grown_from_neighbour", "loop_escape", "remembered_bump", "near_echo",
-                         "own", "borrowed", "stay", "boundary"]
+                         "own", "borrowed", "stay", "boundary", "map_guard"]
 
 
 class Scan(StrictModel):

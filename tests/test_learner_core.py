@@ -34,7 +34,7 @@ HAND = dataclasses.replace(CFG, metric_cap=1.0, goal_weight=1.0, metric_scale=1.
                            neighbour_scale=1.0, ir_weight=1.0, collision_is_bad=False, borrow_margin=0.0,
                            grow_from_neighbours=False, neighbours_beyond_fields=False,
                            reflex=dataclasses.replace(CFG.reflex, remember_bumps=False, echo_memory_steps=0,
-                                                      network_guard_m=0.0))
+                                                      network_guard_m=0.0, map_guard=False))
 
 
 def situation(ranges_m: float | np.ndarray = 5.0, goal_units: np.ndarray | None = None) -> np.ndarray:

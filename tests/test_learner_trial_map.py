@@ -7,7 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from services.learner.trial_map import TrialMap, descend
+from services.learner.checkpoint import dumps, loads
+from services.learner.config import LearnerConfig
+from services.learner.core import Feedback, Learner, Observation
+from services.learner.trial_map import TrialMap, descend, guard
+from services.sensing.core import code_ir, code_sonar
 
 NONE = 9.0  # a range beyond what either ranger counts as an echo
 BEARINGS = np.arange(16) * 22.5
@@ -79,3 +83,62 @@ def test_a_map_that_walls_the_robot_in_is_forgotten_and_the_way_found_again():
     assert walled == math.inf
     assert descend(m, (0.0, 0.0), 0.0, 3.0, np.ones(16, dtype=bool)) == 0  # straight for the goal again
     assert m.obstacles() == []
+
+
+def test_a_new_trial_weakens_every_echo_to_one_hit_but_keeps_the_bumps():
+    m = TrialMap()
+    echo = m.cell(0.7, 0.0)  # within the infrared's reach along bearing 0
+    m.ir[echo] = 7  # seen from many steps
+    m.ir[m.cell(0.0, 2.0)] = 2
+    m.bump((0.0, 0.0), 90.0)
+    m.weaken()
+    assert set(m.ir.values()) == {1} and len(m.bumps) == 1
+    m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # one ray through takes it back
+    assert m.ir[echo] == 0
+
+
+def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known_dead_end():
+    m = TrialMap()
+    _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5
+    safe = np.ones(16, dtype=bool)
+    way = descend(m, (0.0, 0.0), 0.0, 3.0, safe)
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, way * 22.5 + 10.0, safe, slack_m=0.13) is None  # near the way: passes
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, -67.5, safe, slack_m=0.13) == way  # down the wall, away from its end
+    assert guard(TrialMap(), (0.0, 0.0), 0.0, 3.0, 45.0, safe, slack_m=0.13) is None  # an empty map: 45 deg passes
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, 180.0, np.zeros(16, dtype=bool), slack_m=0.13) is None  # nothing safe
+
+
+def test_the_map_round_trips_through_a_checkpoint():
+    m = TrialMap()
+    _wall(m, 1.5, [0.0, 0.1])
+    m.sonar[m.cell(2.0, 2.0)] = 3
+    m.bump((0.0, 0.0), 0.0)
+    again = TrialMap()
+    again.load_state(loads(dumps(m.state())))
+    assert (again.ir, again.sonar, again.bumps) == (m.ir, m.sonar, m.bumps)
+
+
+def _wall_ahead_obs(distance_m: float) -> Observation:
+    """A wall 0.3 m ahead of the body, the goal straight behind it."""
+    ranges = np.full(16, 5.0)
+    ranges[0] = 0.3
+    g = np.zeros(8)
+    g[3] = 1.0
+    return Observation(np.concatenate([code_ir(np.minimum(ranges, 0.6)), code_sonar(ranges), g]), distance_m, 0.0)
+
+
+@pytest.mark.parametrize("across", [True, False])
+def test_the_learner_keeps_its_map_from_trial_to_trial_and_in_its_checkpoint(across):
+    cfg = LearnerConfig().with_overrides({"reflex.map_across_trials": across})
+    learner = Learner(cfg)
+    learner.observe(_wall_ahead_obs(3.0))
+    learner.observe(_wall_ahead_obs(3.0), Feedback(z=-1.0))
+    learner.end_trial()
+    learner.start_trial()
+    held = learner._trial.map
+    assert held is not None and (len(held.obstacles()) > 0) == across
+    state = loads(dumps(learner.state()))
+    assert ("map" in state) == across
+    again = Learner(cfg)
+    again.load_state(state)
+    assert again._trial.map is not None and again._trial.map.obstacles() == held.obstacles()

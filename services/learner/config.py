@@ -120,6 +120,17 @@ class ReflexConfig:
     map_sonar_weight: NonNegative = 20.0
     #: how far beyond what it holds, the robot and the goal the map extends (m): free until seen
     map_pad_m: Positive = 1.5
+    #: [ours] the map is kept from trial to trial (each trial's odometry starts in the same frame), each echo
+    #: it holds weakened to one hit at a new trial (the first ray through takes back one that dead
+    #: reckoning misplaced): what trial 1 found blocked, the next ones know (trial_map.py). False: a new map
+    #: each trial.
+    map_across_trials: bool = True
+    #: [ours] the map guard (trial_map.guard): a step, the network's, the reflexes' or a neighbour's lent
+    #: pa, whose landing's way to the goal on the map is more than map_guard_m longer than the best safe
+    #: step's (0.13 m: half a step, so a move within about 60 deg of the way passes in the open) is replaced
+    #: by that step. Off: only the follower uses the map.
+    map_guard: bool = True
+    map_guard_m: NonNegative = 0.13
 
 
 @validated

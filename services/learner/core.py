@@ -38,7 +38,7 @@ from services.learner.reflexes import (
     unwrap_goal_turn,
 )
 from services.learner.shortcuts import shortcut_directions
-from services.learner.trial_map import TrialMap, descend
+from services.learner.trial_map import TrialMap, descend, guard
 from services.robot import NOMAD, wrap_deg
 from services.sensing.core import SensingConfig, decode_ir, decode_sonar
 
@@ -159,6 +159,7 @@ class Learner:
         self.mode = "learn"
         self.trials_done = 0
         self.steps_done = 0
+        self._map = self._trial_map()  # [ours] kept from trial to trial (ReflexConfig.map_across_trials)
         self._trial = self._new_trial()
 
     # ---------------------------------------------------------------- trial lifecycle
@@ -170,7 +171,10 @@ class Learner:
 
     def _new_trial(self) -> _Trial:
         cfg = self.config
-        return _Trial(boundary=BoundaryFollower(cfg.reflex), map=self._trial_map(),
+        if self._map is not None and cfg.reflex.map_across_trials:
+            self._map.weaken()
+        return _Trial(boundary=BoundaryFollower(cfg.reflex),
+                      map=self._map if cfg.reflex.map_across_trials else self._trial_map(),
                       loops=LoopEscape(cfg.loop_radius_m, cfg.loop_min_steps, cfg.escape_steps))
 
     def _trial_map(self) -> TrialMap | None:
@@ -321,7 +325,34 @@ class Learner:
                                                    reason="remembered_bump")
         if decision.source == "network" and not self._guard_passes(x, decision.direction_deg):
             decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), reason="near_echo")
+        if decision.source == "network" and self._map_way(x, obs, decision.direction_deg) is not None:
+            decision, grew = self._reflex_step(x, obs, Classification.none(cls.activations), reason="map_guard")
         return decision, grew
+
+    def _map_way(self, x: np.ndarray, obs: Observation, direction_deg: float) -> int | None:
+        """[ours] The map guard (ReflexConfig.map_guard, trial_map.guard): None if a step toward
+        ``direction_deg`` keeps to the map's way to the goal, else the map's step."""
+        trial = self._trial
+        if trial.map is None or not self.config.reflex.map_guard:
+            return None
+        return guard(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m, direction_deg,
+                     self._map_safe(x, obs), self.config.reflex.map_guard_m)
+
+    def _allowed(self, x: np.ndarray, obs: Observation) -> np.ndarray:
+        """Directions neither a bump memory (:meth:`_unsafe`) nor the last step's collision rules out."""
+        trial = self._trial
+        allowed = ~self._unsafe(x, obs, remembered=True)
+        if self.config.reflex.collision_memory and trial.collided_direction is not None:
+            allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
+        return allowed
+
+    def _map_safe(self, x: np.ndarray, obs: Observation, allowed: np.ndarray | None = None) -> np.ndarray:
+        """The allowed directions along which the body, kept the map's margin off what is seen now, can take a
+        step (the map keeps it as far off what it holds)."""
+        trial = self._trial
+        assert trial.map is not None
+        allowed = self._allowed(x, obs) if allowed is None else allowed
+        return allowed & (self._free(x, trial.remembered, margin_m=trial.map.margin_m) >= NOMAD.step_m)
 
     def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
         """[ours] The echo memory (ReflexConfig.echo_memory_steps): the earlier steps' echoes seen from
@@ -365,14 +396,10 @@ class Learner:
         boundary = trial.boundary
         if not boundary.watch(obs.goal_distance_m, obs.odom[:2]):
             return None  # the others lead: what the follower would sense is not needed
-        allowed = ~self._unsafe(x, obs, remembered=True)
-        if self.config.reflex.collision_memory and trial.collided_direction is not None:
-            allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
+        allowed = self._allowed(x, obs)
         if trial.map is not None:
-            # the map keeps the body margin_m off what it saw; the step must keep as much off what is seen now
-            step_free = self._free(x, trial.remembered, margin_m=trial.map.margin_m)
             way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
-                          allowed & (step_free >= NOMAD.step_m))
+                          self._map_safe(x, obs, allowed))
             if way is not None:
                 return way
         return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg, obs.goal_distance_m,
@@ -386,8 +413,10 @@ class Learner:
         blocked = self._trial.collided_direction if self.config.reflex.collision_memory else None
         if unsafe is None:
             unsafe = self._unsafe(x, obs, remembered=False)
-        return choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
-                             self._trial.goal_turn, unsafe, obs.goal_distance_m, self._trial.remembered)
+        r = choose_reflex(ranges_from_situation(x, self.sensing), obs.travel_deg, self.config.reflex, blocked,
+                          self._trial.goal_turn, unsafe, obs.goal_distance_m, self._trial.remembered)
+        way = self._map_way(x, obs, r * self.config.direction_step_deg)
+        return r if way is None else way
 
     def _reflex_step(self, x: np.ndarray, obs: Observation, cls: Classification, unsafe: np.ndarray | None = None,
                      *, reason: DecisionReason) -> tuple[Decision, bool]:
@@ -413,7 +442,8 @@ class Learner:
             # neighbouring module clearly better than where the reflex's move is estimated to lead lends its
             # pa_m, if safe here (not while the reflexes lead the robot out of a loop)
             m = self._best_neighbour(cls, b_est)
-            if m is not None and not unsafe[net.pa[m]] and self._safe(x, int(net.pa[m])):
+            if m is not None and not unsafe[net.pa[m]] and self._safe(x, int(net.pa[m])) and (
+                    self._map_way(x, obs, net.pa[m] * self.config.direction_step_deg) is None):
                 r, source, reason = int(net.pa[m]), "network", "grown_from_neighbour"
                 b_est = self._estimate_b(x, obs, r)
         centre = net.V[free] if free is not None else x  # VI.C: the free exemplar e_n is the one added
@@ -666,11 +696,16 @@ class Learner:
         return float(wrap_deg(heading_deg - goal_bearing_deg))
 
     def state(self) -> dict:
-        return {"network": self.net.state(), "rng": self.rng.bit_generator.state,
-                "trials_done": self.trials_done, "steps_done": self.steps_done, "config": self.config.to_dict()}
+        state = {"network": self.net.state(), "rng": self.rng.bit_generator.state,
+                 "trials_done": self.trials_done, "steps_done": self.steps_done, "config": self.config.to_dict()}
+        if self._map is not None and self.config.reflex.map_across_trials:
+            state["map"] = self._map.state()
+        return state
 
     def load_state(self, state: dict) -> None:
         self.net.load_state(state["network"])
+        if self._map is not None and "map" in state:
+            self._map.load_state(state["map"])
         self.rng.bit_generator.state = state["rng"]
         self.trials_done = int(state["trials_done"])
         self.steps_done = int(state["steps_done"])

@@ -44,7 +44,9 @@ from services.learner.config import ReflexConfig
 from services.learner.reflexes import ir_seen_m
 from services.robot import NOMAD
 
-_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
+#: each undirected edge once: the 8 neighbours and the knight moves (a 16-neighbour grid: a way at any angle
+#: is at most 3% longer than the straight line, where 8 neighbours make it up to 8%)
+_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (2, -1), (1, -2))
 _DEFAULT = ReflexConfig()
 
 
@@ -65,7 +67,8 @@ class TrialMap:
     ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
     bumps: set[tuple[int, int]] = field(default_factory=set)
-    _field: tuple[tuple[int, int], tuple[int, int], np.ndarray] | None = None  # origin, goal cell, cost-to-go
+    #: origin, goal cell, and the cost-to-go fields computed since the last change (weighed or not)
+    _field: tuple[tuple[int, int], tuple[int, int], dict[bool, np.ndarray]] | None = None
     _changed: bool = True
 
     @classmethod
@@ -96,10 +99,12 @@ class TrialMap:
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 cell = (cx + dx, cy + dy)
-                if math.hypot(dx, dy) * self.cell_m <= r and (
-                        self.ir.pop(cell, 0) > 0 or self.sonar.pop(cell, 0) > 0 or cell in self.bumps):
-                    self.bumps.discard(cell)
-                    self._changed = True
+                if math.hypot(dx, dy) * self.cell_m <= r:
+                    held = self.ir.pop(cell, 0) > 0
+                    held = self.sonar.pop(cell, 0) > 0 or held
+                    if held or cell in self.bumps:
+                        self.bumps.discard(cell)
+                        self._changed = True
 
     def _ray(self, evidence: dict[tuple[int, int], int], xy, c: float, s: float, r: float, seen_m: float) -> None:
         """One ray: a hit where it ended (if nearer than ``seen_m``), one hit taken back from each cell it
@@ -111,17 +116,25 @@ class TrialMap:
             cell = self.cell(xy[0] + d * c, xy[1] + d * s)
             if cell != end and evidence.get(cell, 0) > 0:
                 evidence[cell] -= 1
-                self._changed = True
+                self._changed |= evidence[cell] == 0  # the way depends only on which cells hold a hit
         if hit:
             evidence[end] = evidence.get(end, 0) + 1
-            self._changed = True
+            self._changed |= evidence[end] == 1
 
     def bump(self, xy: tuple[float, float], heading_deg: float) -> None:
         """A step toward ``heading_deg`` collided with the body's centre at ``xy``: something is at its front."""
         h = math.radians(heading_deg)
         reach = self.radius_m + self.cell_m / 2.0
-        self.bumps.add(self.cell(xy[0] + reach * math.cos(h), xy[1] + reach * math.sin(h)))
-        self._changed = True
+        cell = self.cell(xy[0] + reach * math.cos(h), xy[1] + reach * math.sin(h))
+        self._changed |= cell not in self.bumps
+        self.bumps.add(cell)
+
+    def weaken(self) -> None:
+        """A new trial: every echo held is kept as one hit, so that the first ray through takes it back (an
+        echo that dead reckoning put in the wrong place in an earlier trial does not stay)."""
+        for evidence in (self.ir, self.sonar):
+            for cell, n in evidence.items():
+                evidence[cell] = min(n, 1)
 
     def forget(self) -> None:
         """Everything the map holds, gone (:func:`descend`, when the map walls the robot in)."""
@@ -130,48 +143,81 @@ class TrialMap:
         self.bumps.clear()
         self._changed = True
 
+    def state(self) -> dict:
+        """What the map holds, for a checkpoint (the learner's state, with ReflexConfig.map_across_trials)."""
+        return {"ir": _cells(self.ir), "sonar": _cells(self.sonar),
+                "bumps": np.asarray(sorted(self.bumps), dtype=np.int64).reshape(-1, 2)}
+
+    def load_state(self, state: dict) -> None:
+        self.ir = {(int(a), int(b)): int(n) for a, b, n in state["ir"]}
+        self.sonar = {(int(a), int(b)): int(n) for a, b, n in state["sonar"]}
+        self.bumps = {(int(a), int(b)) for a, b in state["bumps"]}
+        self._changed = True
+
     def obstacles(self) -> list[tuple[int, int]]:
         return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
 
-    def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float]) -> np.ndarray:
+    def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float],
+                   weighed: bool = True) -> np.ndarray:
         """The length (m, weighed) of the shortest way from each of ``points`` ((m, 2), odometry frame) to
         ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
-        (the map's extent covers it)."""
-        origin, field_ = self._cost_field(goal, robot, points)
+        (the map's extent covers it). ``sonar``: whether the cells near a sonar echo cost more."""
+        origin, field_ = self._cost_field(goal, robot, points, weighed)
         rc = self._index(points, origin)
         inside = np.all((rc >= 0) & (rc < np.asarray(field_.shape)), axis=1)
         out = np.full(len(rc), np.inf)
         out[inside] = field_[rc[inside, 0], rc[inside, 1]]
+        # between the four nearest cell centres, bilinearly (a cell's value alone is 0.1 m coarse, as much as a
+        # step 25 deg off the way loses): where all four are known free
+        u = np.asarray(points, dtype=float) / self.cell_m - 0.5 - np.asarray(origin)
+        lo = np.floor(u).astype(int)
+        f = u - lo
+        ok = np.all((lo >= 0) & (lo + 1 < np.asarray(field_.shape)), axis=1)
+        if ok.any():
+            i, j, fi, fj = lo[ok, 0], lo[ok, 1], f[ok, 0], f[ok, 1]
+            corners = np.stack([field_[i, j], field_[i + 1, j], field_[i, j + 1], field_[i + 1, j + 1]])
+            blend = ((1 - fi) * (1 - fj) * corners[0] + fi * (1 - fj) * corners[1] + (1 - fi) * fj * corners[2]
+                     + fi * fj * corners[3])
+            finite = np.all(np.isfinite(corners), axis=0)
+            out[np.flatnonzero(ok)[finite]] = blend[finite]
         return out
 
     def _index(self, points: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
         """The (m, 2) grid indices of ``points`` in a field whose cell (0, 0) is ``origin``."""
         return np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
 
-    def _cost_field(self, goal, robot, points) -> tuple[tuple[int, int], np.ndarray]:
+    def _cost_field(self, goal, robot, points, weighed: bool) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
+        kept: tuple[tuple[int, int], dict[bool, np.ndarray]] = ((0, 0), {})  # a field of the same map and goal
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
-            origin, _, field_ = self._field
-            rc = self._index(points, origin)
-            if rc.min() >= 0 and np.all(rc < np.asarray(field_.shape)):
-                return origin, field_
+            origin, _, fields = self._field
+            kept = (origin, fields)
+            if weighed in fields:
+                rc = self._index(points, origin)
+                if rc.min() >= 0 and np.all(rc < np.asarray(fields[weighed].shape)):
+                    return origin, fields[weighed]
         seen = sorted(c for c, n in self.ir.items() if n > 0)
         soft = sorted(c for c, n in self.sonar.items() if n > 0)
         known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
         pad = math.ceil(self.pad_m / self.cell_m)
         lo, hi = known.min(axis=0) - pad, known.max(axis=0) + pad + 1
         origin = (int(lo[0]), int(lo[1]))
+        # the other field (weighed or not) is kept if it covers the same box
+        fields = {k: f for k, f in kept[1].items() if kept[0] == origin and f.shape == tuple(hi - lo)}
         reach = self.radius_m + self.margin_m
         seen_clearance = self._clearance(seen, lo, hi)
         # a bump (a door post, which stands inside a door's jambs) keeps only the body's radius off, or a door
         # whose posts were both hit would close
         blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
-        near = np.clip((reach + self.soft_margin_m - seen_clearance) / self.soft_margin_m, 0.0, 1.0)
-        # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
-        weight = 1.0 + self.soft_weight * near + self.sonar_weight * (self._clearance(soft, lo, hi) < reach)
+        weight = np.ones(blocked.shape)
+        if weighed:
+            weight += self.soft_weight * np.clip((reach + self.soft_margin_m - seen_clearance) / self.soft_margin_m,
+                                                 0.0, 1.0)
+            # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
+            weight += self.sonar_weight * (self._clearance(soft, lo, hi) < reach)
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
-        self._field, self._changed = (origin, goal_cell, field_), False
+        self._field, self._changed = (origin, goal_cell, {**fields, weighed: field_}), False
         return origin, field_
 
     def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -184,8 +230,13 @@ class TrialMap:
         return distance_transform_edt(~occupied) * self.cell_m
 
 
+def _cells(evidence: dict[tuple[int, int], int]) -> np.ndarray:
+    """(n, 3) rows of x index, y index, hits, for the cells that hold any."""
+    return np.asarray(sorted((*c, n) for c, n in evidence.items() if n > 0), dtype=np.int64).reshape(-1, 3)
+
+
 def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, int], cell_m: float) -> np.ndarray:
-    """Dijkstra from ``source`` over the 8-connected free cells; an edge costs its length times the mean of
+    """Dijkstra from ``source`` over the 16-connected free cells; an edge costs its length times the mean of
     its two cells' weights."""
     h, w = blocked.shape
     index = np.arange(h * w).reshape(h, w)
@@ -201,23 +252,46 @@ def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, i
     return dijkstra(graph.tocsr(), directed=False, indices=index[source]).reshape(h, w)
 
 
+def landing_costs(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
+                  directions_deg: np.ndarray, step_m: float = NOMAD.step_m, weighed: bool = True) -> np.ndarray:
+    """The way to the goal on ``trial_map`` (m; :meth:`TrialMap.cost_to_go`) from where a step toward each of
+    ``directions_deg`` (goal-relative) lands; inf where there is none."""
+    b = math.radians(goal_bearing_deg)
+    goal = (xy[0] + goal_distance_m * math.cos(b), xy[1] + goal_distance_m * math.sin(b))
+    angles = b + np.radians(np.asarray(directions_deg, dtype=float))
+    ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
+    return trial_map.cost_to_go(goal, ahead, xy, weighed)
+
+
 def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
             safe: np.ndarray, step_m: float = NOMAD.step_m) -> int | None:
     """The safe direction index (goal-relative, as in reflexes.py) whose next step lands where the way to
     the goal is shortest on ``trial_map``; None when no safe step leads anywhere (the boundary follower's
     own rule then)."""
-    n = len(safe)
-    b = math.radians(goal_bearing_deg)
-    goal = (xy[0] + goal_distance_m * math.cos(b), xy[1] + goal_distance_m * math.sin(b))
-    angles = b + np.arange(n) * 2.0 * math.pi / n
-    ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
-    cost = trial_map.cost_to_go(goal, ahead, xy)
+    directions = np.arange(len(safe)) * 360.0 / len(safe)
+    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m)
     if not np.isfinite(cost).any():
         # no way from anywhere here: the map walls the robot in, which the world does not (the robot got
         # here). Dead reckoning drifted between the walls it holds; start it afresh from what is seen now.
         trial_map.forget()
-        cost = trial_map.cost_to_go(goal, ahead, xy)
+        cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m)
     cost[~safe] = np.inf
     if not np.isfinite(cost).any():
         return None
     return int(np.argmin(cost))
+
+
+def guard(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
+          direction_deg: float, safe: np.ndarray, slack_m: float, step_m: float = NOMAD.step_m) -> int | None:
+    """[ours] The map guard: None if a step toward ``direction_deg`` (goal-relative) lands where the way to
+    the goal is at most ``slack_m`` longer than from the best safe step's landing, else the map's own step
+    (:func:`descend`). The way is weighed near the infrared echoes but not near the sonar's: a phantom must
+    not turn the robot away from a door it may go and look at. None too when no safe step leads anywhere
+    (the map knows nothing to guard with)."""
+    n = len(safe)
+    directions = np.r_[direction_deg, np.arange(n) * 360.0 / n]
+    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m, weighed=False)
+    best = float(np.min(cost[1:][safe], initial=np.inf))
+    if not np.isfinite(best) or cost[0] <= best + slack_m:
+        return None
+    return descend(trial_map, xy, goal_bearing_deg, goal_distance_m, safe, step_m)
