@@ -10,7 +10,7 @@ import pytest
 from services.learner.checkpoint import dumps, loads
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
-from services.learner.trial_map import TrialMap, descend, guard
+from services.learner.trial_map import TrialMap, descend, guard, landing_costs
 from services.sensing.core import code_ir, code_sonar
 
 NONE = 9.0  # a range beyond what either ranger counts as an echo
@@ -101,11 +101,13 @@ def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known
     m = TrialMap()
     _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5
     safe = np.ones(16, dtype=bool)
-    way = descend(m, (0.0, 0.0), 0.0, 3.0, safe)
-    assert guard(m, (0.0, 0.0), 0.0, 3.0, way * 22.5 + 10.0, safe, slack_m=0.13) is None  # near the way: passes
-    assert guard(m, (0.0, 0.0), 0.0, 3.0, -67.5, safe, slack_m=0.13) == way  # down the wall, away from its end
-    assert guard(TrialMap(), (0.0, 0.0), 0.0, 3.0, 45.0, safe, slack_m=0.13) is None  # an empty map: 45 deg passes
-    assert guard(m, (0.0, 0.0), 0.0, 3.0, 180.0, np.zeros(16, dtype=bool), slack_m=0.13) is None  # nothing safe
+    band = {"slack_m": 0.13, "soft_weight": 4.0, "soft_margin_m": 0.15}
+    way = int(np.argmin(landing_costs(m, (0.0, 0.0), 0.0, 3.0, np.arange(16) * 22.5, weights=(4.0, 0.15, 0.0))))
+    assert 0 < way <= 4  # round the wall's open end, on the left
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, way * 22.5 + 10.0, safe, **band) is None  # near the way: passes
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, -67.5, safe, **band) == way  # down the wall, away from its end
+    assert guard(TrialMap(), (0.0, 0.0), 0.0, 3.0, 45.0, safe, **band) is None  # an empty map: 45 deg passes
+    assert guard(m, (0.0, 0.0), 0.0, 3.0, 180.0, np.zeros(16, dtype=bool), **band) is None  # nothing safe
 
 
 def test_the_map_round_trips_through_a_checkpoint():

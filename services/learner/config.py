@@ -131,6 +131,10 @@ class ReflexConfig:
     #: by that step. Off: only the follower uses the map.
     map_guard: bool = True
     map_guard_m: NonNegative = 0.13
+    #: the guard's way is weighed this much in the soft band (not map_soft_weight: known gaps between boxes
+    #: must not look dearer than the unknown) and not near sonar echoes
+    map_guard_soft_weight: NonNegative = 4.0
+    map_guard_soft_margin_m: Positive = 0.15
 
 
 @validated

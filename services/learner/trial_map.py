@@ -67,8 +67,8 @@ class TrialMap:
     ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
     bumps: set[tuple[int, int]] = field(default_factory=set)
-    #: origin, goal cell, and the cost-to-go fields computed since the last change (weighed or not)
-    _field: tuple[tuple[int, int], tuple[int, int], dict[bool, np.ndarray]] | None = None
+    #: origin, goal cell, and the cost-to-go fields computed since the last change, by their weights
+    _field: tuple[tuple[int, int], tuple[int, int], dict[tuple[float, float, float], np.ndarray]] | None = None
     _changed: bool = True
 
     @classmethod
@@ -158,11 +158,13 @@ class TrialMap:
         return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
 
     def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float],
-                   weighed: bool = True) -> np.ndarray:
+                   weights: tuple[float, float, float] | None = None) -> np.ndarray:
         """The length (m, weighed) of the shortest way from each of ``points`` ((m, 2), odometry frame) to
         ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
-        (the map's extent covers it). ``sonar``: whether the cells near a sonar echo cost more."""
-        origin, field_ = self._cost_field(goal, robot, points, weighed)
+        (the map's extent covers it). ``weights``: the soft band's weight and width (m) and the sonar's
+        weight, the map's own (``soft_weight``, ``soft_margin_m``, ``sonar_weight``) by default."""
+        weights = (self.soft_weight, self.soft_margin_m, self.sonar_weight) if weights is None else weights
+        origin, field_ = self._cost_field(goal, robot, points, weights)
         rc = self._index(points, origin)
         inside = np.all((rc >= 0) & (rc < np.asarray(field_.shape)), axis=1)
         out = np.full(len(rc), np.inf)
@@ -186,23 +188,23 @@ class TrialMap:
         """The (m, 2) grid indices of ``points`` in a field whose cell (0, 0) is ``origin``."""
         return np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
 
-    def _cost_field(self, goal, robot, points, weighed: bool) -> tuple[tuple[int, int], np.ndarray]:
+    def _cost_field(self, goal, robot, points, weights: tuple[float, float, float]) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
-        kept: tuple[tuple[int, int], dict[bool, np.ndarray]] = ((0, 0), {})  # a field of the same map and goal
+        kept: tuple[tuple[int, int], dict[tuple[float, float, float], np.ndarray]] = ((0, 0), {})  # same map and goal
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
             origin, _, fields = self._field
             kept = (origin, fields)
-            if weighed in fields:
+            if weights in fields:
                 rc = self._index(points, origin)
-                if rc.min() >= 0 and np.all(rc < np.asarray(fields[weighed].shape)):
-                    return origin, fields[weighed]
+                if rc.min() >= 0 and np.all(rc < np.asarray(fields[weights].shape)):
+                    return origin, fields[weights]
         seen = sorted(c for c, n in self.ir.items() if n > 0)
         soft = sorted(c for c, n in self.sonar.items() if n > 0)
         known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
         pad = math.ceil(self.pad_m / self.cell_m)
         lo, hi = known.min(axis=0) - pad, known.max(axis=0) + pad + 1
         origin = (int(lo[0]), int(lo[1]))
-        # the other field (weighed or not) is kept if it covers the same box
+        # the fields of other weights are kept if they cover the same box
         fields = {k: f for k, f in kept[1].items() if kept[0] == origin and f.shape == tuple(hi - lo)}
         reach = self.radius_m + self.margin_m
         seen_clearance = self._clearance(seen, lo, hi)
@@ -210,14 +212,13 @@ class TrialMap:
         # whose posts were both hit would close
         blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
-        weight = np.ones(blocked.shape)
-        if weighed:
-            weight += self.soft_weight * np.clip((reach + self.soft_margin_m - seen_clearance) / self.soft_margin_m,
-                                                 0.0, 1.0)
+        soft_weight, soft_margin_m, sonar_weight = weights
+        weight = 1.0 + soft_weight * np.clip((reach + soft_margin_m - seen_clearance) / soft_margin_m, 0.0, 1.0)
+        if sonar_weight:
             # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
-            weight += self.sonar_weight * (self._clearance(soft, lo, hi) < reach)
+            weight += sonar_weight * (self._clearance(soft, lo, hi) < reach)
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
-        self._field, self._changed = (origin, goal_cell, {**fields, weighed: field_}), False
+        self._field, self._changed = (origin, goal_cell, {**fields, weights: field_}), False
         return origin, field_
 
     def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -253,14 +254,15 @@ def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, i
 
 
 def landing_costs(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
-                  directions_deg: np.ndarray, step_m: float = NOMAD.step_m, weighed: bool = True) -> np.ndarray:
+                  directions_deg: np.ndarray, step_m: float = NOMAD.step_m,
+                  weights: tuple[float, float, float] | None = None) -> np.ndarray:
     """The way to the goal on ``trial_map`` (m; :meth:`TrialMap.cost_to_go`) from where a step toward each of
     ``directions_deg`` (goal-relative) lands; inf where there is none."""
     b = math.radians(goal_bearing_deg)
     goal = (xy[0] + goal_distance_m * math.cos(b), xy[1] + goal_distance_m * math.sin(b))
     angles = b + np.radians(np.asarray(directions_deg, dtype=float))
     ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
-    return trial_map.cost_to_go(goal, ahead, xy, weighed)
+    return trial_map.cost_to_go(goal, ahead, xy, weights)
 
 
 def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
@@ -282,16 +284,19 @@ def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: floa
 
 
 def guard(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
-          direction_deg: float, safe: np.ndarray, slack_m: float, step_m: float = NOMAD.step_m) -> int | None:
+          direction_deg: float, safe: np.ndarray, slack_m: float, soft_weight: float, soft_margin_m: float,
+          step_m: float = NOMAD.step_m) -> int | None:
     """[ours] The map guard: None if a step toward ``direction_deg`` (goal-relative) lands where the way to
-    the goal is at most ``slack_m`` longer than from the best safe step's landing, else the map's own step
-    (:func:`descend`). The way is weighed near the infrared echoes but not near the sonar's: a phantom must
-    not turn the robot away from a door it may go and look at. None too when no safe step leads anywhere
-    (the map knows nothing to guard with)."""
+    the goal is at most ``slack_m`` longer than from the best safe step's landing, else that best step.
+    The way is weighed ``soft_weight`` in the infrared's soft band and not at all near
+    the sonar's echoes: a phantom must not turn the robot away from a door it may go and look at. None too
+    when no safe step leads anywhere (the map knows nothing to guard with)."""
     n = len(safe)
     directions = np.r_[direction_deg, np.arange(n) * 360.0 / n]
-    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m, weighed=False)
-    best = float(np.min(cost[1:][safe], initial=np.inf))
-    if not np.isfinite(best) or cost[0] <= best + slack_m:
+    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m,
+                         (soft_weight, soft_margin_m, 0.0))
+    landing = np.where(safe, cost[1:], np.inf)
+    best = int(np.argmin(landing))
+    if not np.isfinite(landing[best]) or cost[0] <= landing[best] + slack_m:
         return None
-    return descend(trial_map, xy, goal_bearing_deg, goal_distance_m, safe, step_m)
+    return best
