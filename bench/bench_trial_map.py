@@ -1,8 +1,11 @@
-"""What the trial map costs a step the boundary follower leads, against the hand rule's step.
+"""What the trial map costs a step the boundary follower leads, and a step the map guard checks, against the
+hand rule's step.
 
 A 10 x 6 m building of four rooms is written into a ``TrialMap`` as infrared echoes (about what a long
 trial has seen). Each timed step then changes the map (one ray's echo, as every step does) and asks
-:func:`services.learner.trial_map.descend` for the way: a fresh Dijkstra over the grid. Beside it,
+:func:`services.learner.trial_map.descend` for the way: a fresh Dijkstra over the grid; or
+:func:`services.learner.trial_map.guard` whether a step 90 deg off the way may pass (the guard's own field,
+as fresh, and the replacement step). Beside them,
 ``BoundaryFollower.direction`` on the same free ranges (the hand rule: no map). Printed as a ratio
 measured in this run, and per step of ``Learner.observe`` on the network path (bench_learner.py's).
 
@@ -18,7 +21,7 @@ import numpy as np
 
 from services.learner.boundary import BoundaryFollower
 from services.learner.config import ReflexConfig
-from services.learner.trial_map import TrialMap, descend
+from services.learner.trial_map import TrialMap, descend, guard
 
 
 def building(cell_m: float) -> TrialMap:
@@ -37,25 +40,32 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     args = parser.parse_args()
     config = ReflexConfig()
-    m = building(config.map_cell_m)
     rng = np.random.default_rng(0)
     safe = np.ones(16, dtype=bool)
     xy, bearing, distance = (2.0, 1.5), 60.0, 5.5  # start room, goal in the far room behind two walls
-    start = time.perf_counter()
-    for _ in range(args.steps):
-        m.see(xy, bearing + np.arange(16) * 22.5, rng.uniform(0.2, 0.7, 16), np.full(16, 9.0))
-        descend(m, xy, bearing, distance, safe)
-    map_s = (time.perf_counter() - start) / args.steps
+
+    def timed(ask) -> float:
+        m = building(config.map_cell_m)
+        start = time.perf_counter()
+        for _ in range(args.steps):
+            m.see(xy, bearing + np.arange(16) * 22.5, rng.uniform(0.2, 0.7, 16), np.full(16, 9.0))
+            ask(m)
+        return (time.perf_counter() - start) / args.steps
+
+    map_s = timed(lambda m: descend(m, xy, bearing, distance, safe))
+    guard_s = timed(lambda m: guard(m, xy, bearing, distance, 90.0, safe, config.map_guard_m,
+                                    config.map_guard_soft_weight, config.map_guard_soft_margin_m))
     follower = BoundaryFollower(config, phase="follow", hand=1, hit_m=6.0, hit_xy=xy)
     free = rng.uniform(0.2, 2.0, (args.steps, 16))
     start = time.perf_counter()
     for f in free:
         follower.direction(f, safe, 0.0, distance, xy, 30.0)
     hand_s = (time.perf_counter() - start) / args.steps
-    print(f"map cells: {len(m.obstacles())}, grid cell {config.map_cell_m} m")
+    print(f"map cells: {len(building(config.map_cell_m).obstacles())}, grid cell {config.map_cell_m} m")
     print(f"{'follower step':<28} {'us/step':>10} {'x hand rule':>12}")
     print(f"{'hand rule (boundary.py)':<28} {hand_s * 1e6:>10.0f} {1.0:>12.1f}")
     print(f"{'trial map (see + descend)':<28} {map_s * 1e6:>10.0f} {map_s / hand_s:>12.1f}")
+    print(f"{'map guard (see + guard)':<28} {guard_s * 1e6:>10.0f} {guard_s / hand_s:>12.1f}")
 
 
 if __name__ == "__main__":

@@ -131,8 +131,10 @@ class ReflexConfig:
     #: by that step. Off: only the follower uses the map.
     map_guard: bool = True
     map_guard_m: NonNegative = 0.13
-    #: the guard's way is weighed this much in the soft band (not map_soft_weight: known gaps between boxes
-    #: must not look dearer than the unknown) and not near sonar echoes
+    #: the guard's way weighs each cell within map_guard_soft_margin_m beyond the map's clearance up to
+    #: 1 + map_guard_soft_weight (it keeps off the jambs, where invisible posts stand; a band half the
+    #: follower's, so a known gap between boxes looks less dear than the unknown round them), and ignores
+    #: sonar echoes (a phantom must not turn the robot from a door). Training sets: notes/2026-12-24-map-guard.md
     map_guard_soft_weight: NonNegative = 4.0
     map_guard_soft_margin_m: Positive = 0.15
 

@@ -1,4 +1,4 @@
-"""[ours] The trial map: the boundary follower's memory of where this trial's walls are.
+"""[ours] The trial map: where the walls are, for the boundary follower and the map guard.
 
 The boundary follower (boundary.py) keeps no map: round a wall island, or through a door it came in
 by, its hand rule can lead it in circles, and its leave rule measures progress against one hit point.
@@ -9,8 +9,8 @@ way blocked. Every replan adds an obstacle that was not known, so in a finite wo
 the goal wherever a path exists (for exact sensing and position; here the positions are dead
 reckoning, which can drift half a metre over a long trial: ``max_belief_error_m`` in the trial rows).
 
-What goes into the map, all in the odometry frame, for one trial only (the network carries what is
-learnt from trial to trial; the map is the reflexes' short-term memory, like the bump memory):
+What goes into the map, all in the odometry frame (each trial's odometry starts in the same frame, so the
+map is kept from trial to trial: ReflexConfig.map_across_trials, :meth:`TrialMap.weaken`):
 
 * **infrared echoes** (ranges below ``ir_seen_m``): the precise near sensor. They block.
 * **sonar echoes** (below ``sonar_seen_m``): they only cost (``sonar_weight``). The sonar places its
@@ -22,12 +22,16 @@ learnt from trial to trial; the map is the reflexes' short-term memory, like the
   door posts). Rays pass through those, so only the body takes a bump back.
 * A map that walls the robot in is forgotten (:func:`descend`): the robot got there, so dead reckoning
   drifted between the walls it holds.
+* At a new trial every echo is weakened to one hit (:meth:`TrialMap.weaken`), so the first ray through
+  takes back one that the last trial's drift misplaced.
 
 :meth:`TrialMap.cost_to_go` is the length of the shortest way from a point to the goal that keeps the
 body's centre ``radius_m + margin_m`` from every infrared echo (``radius_m`` from a bump), with each
-cell's length weighed up within ``soft_margin_m`` of one (the way through a door runs down its middle).
-The constants are ReflexConfig's ``map_*`` (docs/notes/2026-12-21-trial-map.md). Pure: numpy and
-scipy, no clock.
+cell's length weighed up within ``soft_margin_m`` of one (the way through a door runs down its middle),
+on a 16-connected grid, interpolated between cell centres. Two users: :func:`descend`, the boundary
+follower's step, and :func:`guard`, the map guard, which replaces any step that leads away from the
+map's way by more than a slack. The constants are ReflexConfig's ``map_*``
+(docs/notes/2026-12-21-trial-map.md, docs/notes/2026-12-24-map-guard.md). Pure: numpy and scipy, no clock.
 """
 
 from __future__ import annotations
@@ -52,7 +56,7 @@ _DEFAULT = ReflexConfig()
 
 @dataclass
 class TrialMap:
-    """One trial's obstacle cells (module docstring). :meth:`see` every step, :meth:`bump` on a collision,
+    """The obstacle cells seen so far (module docstring). :meth:`see` every step, :meth:`bump` on a collision,
     :meth:`cost_to_go` when the follower asks for a way."""
 
     cell_m: float = _DEFAULT.map_cell_m
