@@ -163,6 +163,15 @@ def test_world_summary_of_hand_made_rows():
     assert suite_tables.world_summary(rows, good_ratio=1.10)["good_seeds"] == 0
 
 
+def test_a_seed_whose_last_trials_are_longer_than_its_first_is_listed_as_worse():
+    rows = [*[_row(0, t, p) for t, p in enumerate([20.0, 12.0, 11.0, 10.5, 11.5], 1)],  # better: 2.0 -> 1.1
+            *[_row(1, t, p) for t, p in enumerate([11.0, 12.0, 13.0, 10.0, 14.0], 1)]]  # worse: 1.1 -> 1.3
+    per_world = suite_tables.summaries(rows)
+    assert per_world["w"]["worse_seeds"] == [{"seed": 1, "trial1": pytest.approx(1.1), "last": pytest.approx(1.3)}]
+    assert suite_tables.worse_than_first(per_world) == ["w: seed 1 1.10x -> 1.30x"]
+    assert suite_tables.worse_than_first(suite_tables.summaries(rows[:5])) == []
+
+
 def test_table_is_aligned_one_line_per_world():
     rows = [_row(0, 1, 12.0), {**_row(0, 1, 10.0), "world": "a_much_longer_name"}]
     text = suite_tables.table(suite_tables.summaries(rows))

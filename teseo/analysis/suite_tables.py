@@ -32,7 +32,8 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
     Ratios are path / oracle over every trial, reached or not (a step-limit trial's long path counts
     against it). ``trial1_median``: the median over seeds of trial 1's ratio; ``last_median``: the median over
     seeds of each seed's median ratio over its ``last`` trials; ``good_seeds``: seeds whose each of their last
-    trials is reached, <= ``good_ratio`` × oracle and collision-free; ``reflex_share``: the median over seeds
+    trials is reached, <= ``good_ratio`` × oracle and collision-free; ``worse_seeds``: the seeds whose median
+    over their ``last`` trials is above their trial 1 (issue 23's "never worse"); ``reflex_share``: the median over seeds
     of reflex steps / steps in their last trials. A seed with fewer trials than ``last`` uses those it has."""
     by_seed: dict[int, list[dict]] = {}
     for row in rows:
@@ -44,6 +45,7 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
     tails = {s: rs[-last:] for s, rs in trials.items()}
     good = [s for s, tail in tails.items()
             if all(r["reached"] and _ratio(r) <= good_ratio and r["collisions"] == 0 for r in tail)]
+    first_last = {s: (_ratio(rs[0]), statistics.median(_ratio(r) for r in tails[s])) for s, rs in trials.items()}
     shares = [sum(r["reflex_steps"] for r in tail) / max(1, sum(r["steps"] for r in tail)) for tail in tails.values()]
     return {
         "seeds": len(trials),
@@ -51,9 +53,11 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
         "reached_trials": sum(bool(r["reached"]) for r in every),
         "reached": sum(bool(r["reached"]) for r in every) / len(every),
         "trial1_median": statistics.median(_ratio(rs[0]) for rs in trials.values()),
-        "last_median": statistics.median(statistics.median(_ratio(r) for r in tail) for tail in tails.values()),
+        "last_median": statistics.median(last for _, last in first_last.values()),
         "good_seeds": len(good),
         "good_seed_list": good,
+        "worse_seeds": [{"seed": seed, "trial1": first, "last": last} for seed, (first, last) in first_last.items()
+                        if last > first],
         "collisions": sum(r["collisions"] for r in every),
         "last_collisions": sum(r["collisions"] for tail in tails.values() for r in tail),
         "reflex_share": statistics.median(shares),
@@ -69,6 +73,13 @@ def summaries(rows: Iterable[dict], worlds: Sequence[str] | None = None) -> dict
     for row in rows:
         by_world.setdefault(row["world"], []).append(row)
     return {name: world_summary(rs) for name, rs in by_world.items() if rs}
+
+
+def worse_than_first(per_world: dict[str, dict]) -> list[str]:
+    """One line per world with a seed whose last trials are worse than its trial 1: the world and, per such
+    seed, its trial-1 and last-trials ratios."""
+    return [name + ": " + "; ".join(f"seed {w['seed']} {w['trial1']:.2f}x -> {w['last']:.2f}x" for w in s["worse_seeds"])
+            for name, s in per_world.items() if s["worse_seeds"]]
 
 
 def table(per_world: dict[str, dict], last: int = LAST) -> str:

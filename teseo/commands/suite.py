@@ -118,6 +118,10 @@ def _run(args: argparse.Namespace, plan: Plan, out: SuiteDir, kept: dict, client
           f"(ratios: path / oracle; good seeds: each of the last {suite_tables.LAST} trials reached, "
           f"<= {suite_tables.GOOD_RATIO}x, no collision)")
     print(suite_tables.table(per_world))
+    worse = suite_tables.worse_than_first(per_world)
+    jobs = sum(len(s["worse_seeds"]) for s in per_world.values())
+    print(f"worse than trial 1 over the last {suite_tables.LAST} trials: {jobs} of "
+          f"{sum(s['seeds'] for s in per_world.values())} jobs, in {len(worse)} worlds" + "".join(f"\n  {w}" for w in worse))
     print(f"rows: {out.rows_path}; summary: {out.summary_path}")
     return 0
 
