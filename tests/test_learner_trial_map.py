@@ -102,7 +102,7 @@ def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known
     _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5
     safe = np.ones(16, dtype=bool)
     band = {"slack_m": 0.13, "soft_weight": 4.0, "soft_margin_m": 0.15}
-    way = int(np.argmin(landing_costs(m, (0.0, 0.0), 0.0, 3.0, np.arange(16) * 22.5, weights=(4.0, 0.15, 0.0))))
+    way = int(np.argmin(landing_costs(m, (0.0, 0.0), 0.0, 3.0, np.arange(16) * 22.5, weights=(4.0, 0.15, 0.0, 0.0))))
     assert 0 < way <= 4  # round the wall's open end, on the left
     assert guard(m, (0.0, 0.0), 0.0, 3.0, way * 22.5 + 10.0, safe, **band) is None  # near the way: passes
     assert guard(m, (0.0, 0.0), 0.0, 3.0, -67.5, safe, **band) == way  # down the wall, away from its end

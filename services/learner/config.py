@@ -137,6 +137,10 @@ class ReflexConfig:
     #: sonar echoes (a phantom must not turn the robot from a door). Training sets: notes/2026-12-24-map-guard.md
     map_guard_soft_weight: NonNegative = 4.0
     map_guard_soft_margin_m: Positive = 0.15
+    #: and a cell no ray has crossed costs 1 + map_guard_unseen_weight: the free-space assumption, tempered,
+    #: so the guard keeps to a way known free rather than send the robot into the unknown round a known
+    #: narrow gap (the robot drove round the whole of clutter_hall by the unknown)
+    map_guard_unseen_weight: NonNegative = 0.5
 
 
 @validated

@@ -337,7 +337,7 @@ class Learner:
             return None
         return guard(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m, direction_deg,
                      self._map_safe(x, obs), self.config.reflex.map_guard_m, self.config.reflex.map_guard_soft_weight,
-                     self.config.reflex.map_guard_soft_margin_m)
+                     self.config.reflex.map_guard_soft_margin_m, self.config.reflex.map_guard_unseen_weight)
 
     def _allowed(self, x: np.ndarray, obs: Observation) -> np.ndarray:
         """Directions neither a bump memory (:meth:`_unsafe`) nor the last step's collision rules out."""

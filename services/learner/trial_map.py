@@ -71,8 +71,9 @@ class TrialMap:
     ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
     bumps: set[tuple[int, int]] = field(default_factory=set)
+    seen_free: set[tuple[int, int]] = field(default_factory=set)  # cells a ray has passed or the body stood on
     #: origin, goal cell, and the cost-to-go fields computed since the last change, by their weights
-    _field: tuple[tuple[int, int], tuple[int, int], dict[tuple[float, float, float], np.ndarray]] | None = None
+    _field: tuple[tuple[int, int], tuple[int, int], dict[tuple[float, float, float, float], np.ndarray]] | None = None
     _changed: bool = True
 
     @classmethod
@@ -104,6 +105,7 @@ class TrialMap:
             for dy in range(-reach, reach + 1):
                 cell = (cx + dx, cy + dy)
                 if math.hypot(dx, dy) * self.cell_m <= r:
+                    self._pass(cell)
                     held = self.ir.pop(cell, 0) > 0
                     held = self.sonar.pop(cell, 0) > 0 or held
                     if held or cell in self.bumps:
@@ -118,12 +120,20 @@ class TrialMap:
         end = self.cell(xy[0] + reach * c, xy[1] + reach * s)
         for d in np.arange(self.radius_m, reach - self.cell_m, self.cell_m / 2.0):
             cell = self.cell(xy[0] + d * c, xy[1] + d * s)
-            if cell != end and evidence.get(cell, 0) > 0:
+            if cell == end:
+                continue
+            self._pass(cell)
+            if evidence.get(cell, 0) > 0:
                 evidence[cell] -= 1
                 self._changed |= evidence[cell] == 0  # the way depends only on which cells hold a hit
         if hit:
             evidence[end] = evidence.get(end, 0) + 1
             self._changed |= evidence[end] == 1
+
+    def _pass(self, cell: tuple[int, int]) -> None:
+        if cell not in self.seen_free:
+            self.seen_free.add(cell)
+            self._changed = True
 
     def bump(self, xy: tuple[float, float], heading_deg: float) -> None:
         """A step toward ``heading_deg`` collided with the body's centre at ``xy``: something is at its front."""
@@ -145,29 +155,33 @@ class TrialMap:
         self.ir.clear()
         self.sonar.clear()
         self.bumps.clear()
+        self.seen_free.clear()
         self._changed = True
 
     def state(self) -> dict:
         """What the map holds, for a checkpoint (the learner's state, with ReflexConfig.map_across_trials)."""
         return {"ir": _cells(self.ir), "sonar": _cells(self.sonar),
-                "bumps": np.asarray(sorted(self.bumps), dtype=np.int64).reshape(-1, 2)}
+                "bumps": np.asarray(sorted(self.bumps), dtype=np.int64).reshape(-1, 2),
+                "seen_free": np.asarray(sorted(self.seen_free), dtype=np.int64).reshape(-1, 2)}
 
     def load_state(self, state: dict) -> None:
         self.ir = {(int(a), int(b)): int(n) for a, b, n in state["ir"]}
         self.sonar = {(int(a), int(b)): int(n) for a, b, n in state["sonar"]}
         self.bumps = {(int(a), int(b)) for a, b in state["bumps"]}
+        self.seen_free = {(int(a), int(b)) for a, b in state.get("seen_free", ())}
         self._changed = True
 
     def obstacles(self) -> list[tuple[int, int]]:
         return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
 
     def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float],
-                   weights: tuple[float, float, float] | None = None) -> np.ndarray:
+                   weights: tuple[float, float, float, float] | None = None) -> np.ndarray:
         """The length (m, weighed) of the shortest way from each of ``points`` ((m, 2), odometry frame) to
         ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
-        (the map's extent covers it). ``weights``: the soft band's weight and width (m) and the sonar's
-        weight, the map's own (``soft_weight``, ``soft_margin_m``, ``sonar_weight``) by default."""
-        weights = (self.soft_weight, self.soft_margin_m, self.sonar_weight) if weights is None else weights
+        (the map's extent covers it). ``weights``: the soft band's weight and width (m), the sonar's
+        weight and an unseen cell's, the map's own (``soft_weight``, ``soft_margin_m``, ``sonar_weight``, 0)
+        by default."""
+        weights = (self.soft_weight, self.soft_margin_m, self.sonar_weight, 0.0) if weights is None else weights
         origin, field_ = self._cost_field(goal, robot, points, weights)
         rc = self._index(points, origin)
         inside = np.all((rc >= 0) & (rc < np.asarray(field_.shape)), axis=1)
@@ -192,9 +206,9 @@ class TrialMap:
         """The (m, 2) grid indices of ``points`` in a field whose cell (0, 0) is ``origin``."""
         return np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
 
-    def _cost_field(self, goal, robot, points, weights: tuple[float, float, float]) -> tuple[tuple[int, int], np.ndarray]:
+    def _cost_field(self, goal, robot, points, weights: tuple[float, float, float, float]) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
-        kept: tuple[tuple[int, int], dict[tuple[float, float, float], np.ndarray]] = ((0, 0), {})  # same map and goal
+        kept: tuple[tuple[int, int], dict[tuple[float, float, float, float], np.ndarray]] = ((0, 0), {})  # same map and goal
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
             origin, _, fields = self._field
             kept = (origin, fields)
@@ -216,11 +230,18 @@ class TrialMap:
         # whose posts were both hit would close
         blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
-        soft_weight, soft_margin_m, sonar_weight = weights
+        soft_weight, soft_margin_m, sonar_weight, unseen_weight = weights
         weight = 1.0 + soft_weight * np.clip((reach + soft_margin_m - seen_clearance) / soft_margin_m, 0.0, 1.0)
         if sonar_weight:
             # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
             weight += sonar_weight * (self._clearance(soft, lo, hi) < reach)
+        if unseen_weight:
+            # the free-space assumption, tempered: a cell no ray has crossed costs more than one seen free
+            seen_free = np.zeros(blocked.shape, dtype=bool)
+            at = np.asarray(list(self.seen_free), dtype=int).reshape(-1, 2) - lo
+            at = at[np.all((at >= 0) & (at < np.asarray(blocked.shape)), axis=1)]
+            seen_free[at[:, 0], at[:, 1]] = True
+            weight += unseen_weight * ~seen_free
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
         self._field, self._changed = (origin, goal_cell, {**fields, weights: field_}), False
         return origin, field_
@@ -259,7 +280,7 @@ def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, i
 
 def landing_costs(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
                   directions_deg: np.ndarray, step_m: float = NOMAD.step_m,
-                  weights: tuple[float, float, float] | None = None) -> np.ndarray:
+                  weights: tuple[float, float, float, float] | None = None) -> np.ndarray:
     """The way to the goal on ``trial_map`` (m; :meth:`TrialMap.cost_to_go`) from where a step toward each of
     ``directions_deg`` (goal-relative) lands; inf where there is none."""
     b = math.radians(goal_bearing_deg)
@@ -289,7 +310,7 @@ def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: floa
 
 def guard(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
           direction_deg: float, safe: np.ndarray, slack_m: float, soft_weight: float, soft_margin_m: float,
-          step_m: float = NOMAD.step_m) -> int | None:
+          unseen_weight: float = 0.0, step_m: float = NOMAD.step_m) -> int | None:
     """[ours] The map guard: None if a step toward ``direction_deg`` (goal-relative) lands where the way to
     the goal is at most ``slack_m`` longer than from the best safe step's landing, else that best step.
     The way is weighed ``soft_weight`` in the infrared's soft band and not at all near
@@ -298,7 +319,7 @@ def guard(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float,
     n = len(safe)
     directions = np.r_[direction_deg, np.arange(n) * 360.0 / n]
     cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m,
-                         (soft_weight, soft_margin_m, 0.0))
+                         (soft_weight, soft_margin_m, 0.0, unseen_weight))
     landing = np.where(safe, cost[1:], np.inf)
     best = int(np.argmin(landing))
     if not np.isfinite(landing[best]) or cost[0] <= landing[best] + slack_m:
