@@ -97,6 +97,17 @@ def test_a_new_trial_weakens_every_echo_to_one_hit_but_keeps_the_bumps():
     assert m.ir[echo] == 0
 
 
+def test_an_unseen_cell_costs_more_on_a_way_that_weighs_it():
+    m = TrialMap()
+    m.see((0.0, 0.0), np.array([0.0]), np.array([NONE]), np.array([NONE]))  # one ray east, no echo: seen free
+    here = np.array([[0.0, 0.0]])
+    plain, tempered = (0.0, 0.15, 0.0, 0.0), (0.0, 0.15, 0.0, 1.0)
+    east, north = (2.0, 0.0), (0.0, 2.0)
+    assert m.cost_to_go(east, here, (0.0, 0.0), plain) == pytest.approx(m.cost_to_go(north, here, (0.0, 0.0), plain))
+    assert m.cost_to_go(east, here, (0.0, 0.0), tempered)[0] == pytest.approx(2.0, abs=0.1)  # along the ray
+    assert m.cost_to_go(north, here, (0.0, 0.0), tempered)[0] == pytest.approx(4.0, abs=0.1)  # never seen: 2x
+
+
 def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known_dead_end():
     m = TrialMap()
     _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5
@@ -112,12 +123,13 @@ def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known
 
 def test_the_map_round_trips_through_a_checkpoint():
     m = TrialMap()
+    m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # cells seen free
     _wall(m, 1.5, [0.0, 0.1])
     m.sonar[m.cell(2.0, 2.0)] = 3
     m.bump((0.0, 0.0), 0.0)
     again = TrialMap()
     again.load_state(loads(dumps(m.state())))
-    assert (again.ir, again.sonar, again.bumps) == (m.ir, m.sonar, m.bumps)
+    assert m.seen_free and (again.ir, again.sonar, again.bumps, again.seen_free) == (m.ir, m.sonar, m.bumps, m.seen_free)
 
 
 def _wall_ahead_obs(distance_m: float) -> Observation:
