@@ -54,7 +54,8 @@ def main() -> None:
 
     map_s = timed(lambda m: descend(m, xy, bearing, distance, safe))
     guard_s = timed(lambda m: guard(m, xy, bearing, distance, 90.0, safe, config.map_guard_m,
-                                    config.map_guard_soft_weight, config.map_guard_soft_margin_m))
+                                    config.map_guard_soft_weight, config.map_guard_soft_margin_m,
+                                    config.map_guard_unseen_weight))
     follower = BoundaryFollower(config, phase="follow", hand=1, hit_m=6.0, hit_xy=xy)
     free = rng.uniform(0.2, 2.0, (args.steps, 16))
     start = time.perf_counter()
