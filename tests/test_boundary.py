@@ -121,7 +121,8 @@ def test_the_papers_learner_has_every_mechanism_of_ours_off_and_learns():
     paper = LearnerConfig.paper()
     assert (paper.shortcut_rate, paper.escape_steps, paper.reflex.follow_after_steps, paper.reflex.echo_memory_steps,
             paper.reflex.network_guard_m, paper.reflex.bump_memory_steps) == (0.0, 0, 0, 0, 0.0, 0)
-    assert not (paper.grow_from_neighbours or paper.neighbours_beyond_fields or paper.reflex.remember_bumps)
+    assert not (paper.grow_from_neighbours or paper.neighbours_beyond_fields or paper.reflex.remember_bumps
+                or paper.reflex.map_guard or paper.reflex.map_across_trials)
     assert (paper.self_transition, paper.backward_eta, paper.d_init, paper.epsilon) == ("learn", None, 0.5, 0.1)
     robot = LocalRobot("office_corridor", seed=1)
     try:

@@ -329,7 +329,8 @@ class LearnerConfig:
             "grow_from_neighbours": False, "neighbours_beyond_fields": False, "escape_steps": 0,
             "shortcut_rate": 0.0,
             "reflex.follow_after_steps": 0, "reflex.echo_memory_steps": 0, "reflex.network_guard_m": 0.0,
-            "reflex.remember_bumps": False, "reflex.bump_memory_steps": 0,
+            "reflex.remember_bumps": False, "reflex.bump_memory_steps": 0, "reflex.map_guard": False,
+            "reflex.map_across_trials": False,
             "reflex.squeeze_margin_m": ReflexConfig().margin_m,  # no squeezing: one margin
         })
 
