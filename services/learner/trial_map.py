@@ -36,12 +36,13 @@ map's way by more than a slack. The constants are ReflexConfig's ``map_*``
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from services.learner.config import ReflexConfig
@@ -265,17 +266,29 @@ def _shortest_ways(blocked: np.ndarray, weight: np.ndarray, source: tuple[int, i
     """Dijkstra from ``source`` over the 16-connected free cells; an edge costs its length times the mean of
     its two cells' weights."""
     h, w = blocked.shape
+    a, b, length, order, indices, indptr = _grid_edges(h, w)
+    cost = length * cell_m * 0.5 * (weight.ravel()[a] + weight.ravel()[b])
+    cost[blocked.ravel()[a] | blocked.ravel()[b]] = np.inf  # an edge into a blocked cell: never taken
+    graph = csr_matrix((np.concatenate([cost, cost])[order], indices, indptr), shape=(h * w, h * w))
+    return dijkstra(graph, directed=True, indices=source[0] * w + source[1]).reshape(h, w)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid_edges(h: int, w: int) -> tuple[np.ndarray, ...]:
+    """The (h, w) grid's undirected edges once each (cells ``a``, ``b``, ``length`` in cells), and the
+    both-ways CSR structure of them (``order`` of the edge list, ``indices``, ``indptr``): the same for
+    every field of a box this shape, so only the costs change from step to step."""
     index = np.arange(h * w).reshape(h, w)
-    rows, cols, costs = [], [], []
+    a, b, length = [], [], []
     for dr, dc in _NEIGHBOURS:
-        a = (slice(0, h - dr), slice(max(0, -dc), w - max(0, dc)))
-        b = (slice(dr, h), slice(max(0, dc), w - max(0, -dc)))
-        ok = ~blocked[a] & ~blocked[b]
-        rows.append(index[a][ok])
-        cols.append(index[b][ok])
-        costs.append(math.hypot(dr, dc) * cell_m * 0.5 * (weight[a][ok] + weight[b][ok]))
-    graph = coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
-    return dijkstra(graph.tocsr(), directed=False, indices=index[source]).reshape(h, w)
+        a.append(index[0:h - dr, max(0, -dc):w - max(0, dc)].ravel())
+        b.append(index[dr:h, max(0, dc):w - max(0, -dc)].ravel())
+        length.append(np.full(a[-1].size, math.hypot(dr, dc)))
+    a_, b_ = np.concatenate(a), np.concatenate(b)
+    rows, cols = np.concatenate([a_, b_]), np.concatenate([b_, a_])
+    order = np.argsort(rows, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=h * w))])
+    return a_, b_, np.concatenate(length), order, cols[order], indptr
 
 
 def landing_costs(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
