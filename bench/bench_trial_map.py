@@ -7,9 +7,10 @@ trial has seen). Each timed step then changes the map (one ray's echo, as every 
 :func:`services.learner.trial_map.guard` whether a step 90 deg off the way may pass (the guard's own field,
 as fresh, and the replacement step). Beside them,
 ``BoundaryFollower.direction`` on the same free ranges (the hand rule: no map). Printed as a ratio
-measured in this run, and per step of ``Learner.observe`` on the network path (bench_learner.py's).
+measured in this run. Then what a user feels: whole control steps (simulator, sensing, learner) of a few
+learning trials on a suite world, with the map guard on (the default) and off, per step.
 
-    .venv/bin/python bench/bench_trial_map.py [--steps 200]
+    .venv/bin/python bench/bench_trial_map.py [--steps 200] [--world go_south] [--trials 3]
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ import time
 import numpy as np
 
 from services.learner.boundary import BoundaryFollower
-from services.learner.config import ReflexConfig
+from services.learner.config import LearnerConfig, ReflexConfig
 from services.learner.trial_map import TrialMap, descend, guard
+from teseo.experiment.suite_runner import run_learner_seed
 
 
 def building(cell_m: float) -> TrialMap:
@@ -38,6 +40,8 @@ def building(cell_m: float) -> TrialMap:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--world", default="go_south")
+    parser.add_argument("--trials", type=int, default=3)
     args = parser.parse_args()
     config = ReflexConfig()
     rng = np.random.default_rng(0)
@@ -67,6 +71,14 @@ def main() -> None:
     print(f"{'hand rule (boundary.py)':<28} {hand_s * 1e6:>10.0f} {1.0:>12.1f}")
     print(f"{'trial map (see + descend)':<28} {map_s * 1e6:>10.0f} {map_s / hand_s:>12.1f}")
     print(f"{'map guard (see + guard)':<28} {guard_s * 1e6:>10.0f} {guard_s / hand_s:>12.1f}")
+    per_step = {}
+    for guarded in (False, True):
+        config = LearnerConfig().with_overrides({"reflex.map_guard": guarded})
+        start = time.perf_counter()
+        rows = run_learner_seed(args.world, 0, args.trials, None, config=config)
+        per_step[guarded] = (time.perf_counter() - start) / sum(r["steps"] for r in rows)
+    print(f"{args.world}, seed 0, {args.trials} trials: a control step with the map guard costs "
+          f"{per_step[True] / per_step[False]:.2f}x one without ({per_step[False] * 1e3:.1f} ms without)")
 
 
 if __name__ == "__main__":
