@@ -22,7 +22,7 @@ import numpy as np
 
 from services.learner.boundary import BoundaryFollower
 from services.learner.config import LearnerConfig, ReflexConfig
-from services.learner.trial_map import TrialMap, descend, guard
+from services.learner.trial_map import TrialMap, Weighing, descend, guard
 from teseo.experiment.suite_runner import run_learner_seed
 
 
@@ -58,8 +58,7 @@ def main() -> None:
 
     map_s = timed(lambda m: descend(m, xy, bearing, distance, safe))
     guard_s = timed(lambda m: guard(m, xy, bearing, distance, 90.0, safe, config.map_guard_m,
-                                    config.map_guard_soft_weight, config.map_guard_soft_margin_m,
-                                    config.map_guard_unseen_weight))
+                                    Weighing.for_guard(config)))
     follower = BoundaryFollower(config, phase="follow", hand=1, hit_m=6.0, hit_xy=xy)
     free = rng.uniform(0.2, 2.0, (args.steps, 16))
     start = time.perf_counter()

@@ -10,7 +10,7 @@ import pytest
 from services.learner.checkpoint import dumps, loads
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
-from services.learner.trial_map import TrialMap, descend, guard, landing_costs
+from services.learner.trial_map import TrialMap, Weighing, descend, guard, landing_costs
 from services.sensing.core import code_ir, code_sonar
 
 NONE = 9.0  # a range beyond what either ranger counts as an echo
@@ -101,7 +101,7 @@ def test_an_unseen_cell_costs_more_on_a_way_that_weighs_it():
     m = TrialMap()
     m.see((0.0, 0.0), np.array([0.0]), np.array([NONE]), np.array([NONE]))  # one ray east, no echo: seen free
     here = np.array([[0.0, 0.0]])
-    plain, tempered = (0.0, 0.15, 0.0, 0.0), (0.0, 0.15, 0.0, 1.0)
+    plain, tempered = Weighing(0.0, 0.15), Weighing(0.0, 0.15, unseen_weight=1.0)
     east, north = (2.0, 0.0), (0.0, 2.0)
     assert m.cost_to_go(east, here, (0.0, 0.0), plain) == pytest.approx(m.cost_to_go(north, here, (0.0, 0.0), plain))
     assert m.cost_to_go(east, here, (0.0, 0.0), tempered)[0] == pytest.approx(2.0, abs=0.1)  # along the ray
@@ -112,8 +112,8 @@ def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known
     m = TrialMap()
     _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5
     safe = np.ones(16, dtype=bool)
-    band = {"slack_m": 0.13, "soft_weight": 4.0, "soft_margin_m": 0.15}
-    way = int(np.argmin(landing_costs(m, (0.0, 0.0), 0.0, 3.0, np.arange(16) * 22.5, weights=(4.0, 0.15, 0.0, 0.0))))
+    band = {"slack_m": 0.13, "weighing": Weighing(soft_weight=4.0, soft_margin_m=0.15)}
+    way = int(np.argmin(landing_costs(m, (0.0, 0.0), 0.0, 3.0, np.arange(16) * 22.5, weighing=band["weighing"])))
     assert 0 < way <= 4  # round the wall's open end, on the left
     assert guard(m, (0.0, 0.0), 0.0, 3.0, way * 22.5 + 10.0, safe, **band) is None  # near the way: passes
     assert guard(m, (0.0, 0.0), 0.0, 3.0, -67.5, safe, **band) == way  # down the wall, away from its end

@@ -38,7 +38,7 @@ from services.learner.reflexes import (
     unwrap_goal_turn,
 )
 from services.learner.shortcuts import shortcut_directions
-from services.learner.trial_map import TrialMap, descend, guard
+from services.learner.trial_map import TrialMap, Weighing, descend, guard
 from services.robot import NOMAD, wrap_deg
 from services.sensing.core import SensingConfig, decode_ir, decode_sonar
 
@@ -160,6 +160,7 @@ class Learner:
         self.trials_done = 0
         self.steps_done = 0
         self._map = self._trial_map()  # [ours] kept from trial to trial (ReflexConfig.map_across_trials)
+        self._guard_weighing = Weighing.for_guard(self.config.reflex)
         self._trial = self._new_trial()
 
     # ---------------------------------------------------------------- trial lifecycle
@@ -336,8 +337,7 @@ class Learner:
         if trial.map is None or not self.config.reflex.map_guard:
             return None
         return guard(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m, direction_deg,
-                     self._map_safe(x, obs), self.config.reflex.map_guard_m, self.config.reflex.map_guard_soft_weight,
-                     self.config.reflex.map_guard_soft_margin_m, self.config.reflex.map_guard_unseen_weight)
+                     self._map_safe(x, obs), self.config.reflex.map_guard_m, self._guard_weighing)
 
     def _allowed(self, x: np.ndarray, obs: Observation) -> np.ndarray:
         """Directions neither a bump memory (:meth:`_unsafe`) nor the last step's collision rules out."""

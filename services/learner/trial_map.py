@@ -55,6 +55,23 @@ _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (2, -1), (1, -2)
 _DEFAULT = ReflexConfig()
 
 
+@dataclass(frozen=True)
+class Weighing:
+    """How a way on the map is weighed, beyond its length: up to 1 + ``soft_weight`` within ``soft_margin_m``
+    beyond the clearance from the infrared echoes, ``sonar_weight`` more near a sonar echo, ``unseen_weight``
+    more on a cell no ray has crossed."""
+
+    soft_weight: float
+    soft_margin_m: float
+    sonar_weight: float = 0.0
+    unseen_weight: float = 0.0
+
+    @classmethod
+    def for_guard(cls, config: ReflexConfig) -> Weighing:
+        """The map guard's (ReflexConfig.map_guard_*): no sonar weight, an unseen cell dearer."""
+        return cls(config.map_guard_soft_weight, config.map_guard_soft_margin_m, 0.0, config.map_guard_unseen_weight)
+
+
 @dataclass
 class TrialMap:
     """The obstacle cells seen so far (module docstring). :meth:`see` every step, :meth:`bump` on a collision,
@@ -74,7 +91,7 @@ class TrialMap:
     bumps: set[tuple[int, int]] = field(default_factory=set)
     seen_free: set[tuple[int, int]] = field(default_factory=set)  # cells a ray has passed or the body stood on
     #: origin, goal cell, and the cost-to-go fields computed since the last change, by their weights
-    _field: tuple[tuple[int, int], tuple[int, int], dict[tuple[float, float, float, float], np.ndarray]] | None = None
+    _field: tuple[tuple[int, int], tuple[int, int], dict[Weighing, np.ndarray]] | None = None
     _changed: bool = True
 
     @classmethod
@@ -175,15 +192,18 @@ class TrialMap:
     def obstacles(self) -> list[tuple[int, int]]:
         return sorted(self.bumps | {c for c, n in self.ir.items() if n > 0} | {c for c, n in self.sonar.items() if n > 0})
 
+    @property
+    def weighing(self) -> Weighing:
+        """The follower's: the map's soft band and sonar weight, the unseen as cheap as the seen."""
+        return Weighing(self.soft_weight, self.soft_margin_m, self.sonar_weight)
+
     def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float],
-                   weights: tuple[float, float, float, float] | None = None) -> np.ndarray:
+                   weighing: Weighing | None = None) -> np.ndarray:
         """The length (m, weighed) of the shortest way from each of ``points`` ((m, 2), odometry frame) to
         ``goal`` through what is not known blocked; inf where there is none. ``robot``: where the robot is
-        (the map's extent covers it). ``weights``: the soft band's weight and width (m), the sonar's
-        weight and an unseen cell's, the map's own (``soft_weight``, ``soft_margin_m``, ``sonar_weight``, 0)
-        by default."""
-        weights = (self.soft_weight, self.soft_margin_m, self.sonar_weight, 0.0) if weights is None else weights
-        origin, field_ = self._cost_field(goal, robot, points, weights)
+        (the map's extent covers it). ``weighing``: :attr:`weighing` by default."""
+        weighing = self.weighing if weighing is None else weighing
+        origin, field_ = self._cost_field(goal, robot, points, weighing)
         rc = self._index(points, origin)
         inside = np.all((rc >= 0) & (rc < np.asarray(field_.shape)), axis=1)
         out = np.full(len(rc), np.inf)
@@ -207,23 +227,23 @@ class TrialMap:
         """The (m, 2) grid indices of ``points`` in a field whose cell (0, 0) is ``origin``."""
         return np.floor(np.asarray(points) / self.cell_m).astype(int) - np.asarray(origin)
 
-    def _cost_field(self, goal, robot, points, weights: tuple[float, float, float, float]) -> tuple[tuple[int, int], np.ndarray]:
+    def _cost_field(self, goal, robot, points, weighing: Weighing) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
-        kept: tuple[tuple[int, int], dict[tuple[float, float, float, float], np.ndarray]] = ((0, 0), {})  # same map and goal
+        kept: tuple[tuple[int, int], dict[Weighing, np.ndarray]] = ((0, 0), {})  # same map and goal
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
             origin, _, fields = self._field
             kept = (origin, fields)
-            if weights in fields:
+            if weighing in fields:
                 rc = self._index(points, origin)
-                if rc.min() >= 0 and np.all(rc < np.asarray(fields[weights].shape)):
-                    return origin, fields[weights]
+                if rc.min() >= 0 and np.all(rc < np.asarray(fields[weighing].shape)):
+                    return origin, fields[weighing]
         seen = sorted(c for c, n in self.ir.items() if n > 0)
         soft = sorted(c for c, n in self.sonar.items() if n > 0)
         known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
         pad = math.ceil(self.pad_m / self.cell_m)
         lo, hi = known.min(axis=0) - pad, known.max(axis=0) + pad + 1
         origin = (int(lo[0]), int(lo[1]))
-        # the fields of other weights are kept if they cover the same box
+        # the fields of another weighing are kept if they cover the same box
         fields = {k: f for k, f in kept[1].items() if kept[0] == origin and f.shape == tuple(hi - lo)}
         reach = self.radius_m + self.margin_m
         seen_clearance = self._clearance(seen, lo, hi)
@@ -231,20 +251,20 @@ class TrialMap:
         # whose posts were both hit would close
         blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
-        soft_weight, soft_margin_m, sonar_weight, unseen_weight = weights
-        weight = 1.0 + soft_weight * np.clip((reach + soft_margin_m - seen_clearance) / soft_margin_m, 0.0, 1.0)
-        if sonar_weight:
+        band = weighing.soft_margin_m
+        weight = 1.0 + weighing.soft_weight * np.clip((reach + band - seen_clearance) / band, 0.0, 1.0)
+        if weighing.sonar_weight:
             # a sonar echo alone does not block (it may be a phantom: module docstring), it costs
-            weight += sonar_weight * (self._clearance(soft, lo, hi) < reach)
-        if unseen_weight:
+            weight += weighing.sonar_weight * (self._clearance(soft, lo, hi) < reach)
+        if weighing.unseen_weight:
             # the free-space assumption, tempered: a cell no ray has crossed costs more than one seen free
             seen_free = np.zeros(blocked.shape, dtype=bool)
             at = np.asarray(list(self.seen_free), dtype=int).reshape(-1, 2) - lo
             at = at[np.all((at >= 0) & (at < np.asarray(blocked.shape)), axis=1)]
             seen_free[at[:, 0], at[:, 1]] = True
-            weight += unseen_weight * ~seen_free
+            weight += weighing.unseen_weight * ~seen_free
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
-        self._field, self._changed = (origin, goal_cell, {**fields, weights: field_}), False
+        self._field, self._changed = (origin, goal_cell, {**fields, weighing: field_}), False
         return origin, field_
 
     def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -293,14 +313,14 @@ def _grid_edges(h: int, w: int) -> tuple[np.ndarray, ...]:
 
 def landing_costs(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
                   directions_deg: np.ndarray, step_m: float = NOMAD.step_m,
-                  weights: tuple[float, float, float, float] | None = None) -> np.ndarray:
+                  weighing: Weighing | None = None) -> np.ndarray:
     """The way to the goal on ``trial_map`` (m; :meth:`TrialMap.cost_to_go`) from where a step toward each of
     ``directions_deg`` (goal-relative) lands; inf where there is none."""
     b = math.radians(goal_bearing_deg)
     goal = (xy[0] + goal_distance_m * math.cos(b), xy[1] + goal_distance_m * math.sin(b))
     angles = b + np.radians(np.asarray(directions_deg, dtype=float))
     ahead = np.stack([xy[0] + step_m * np.cos(angles), xy[1] + step_m * np.sin(angles)], axis=1)
-    return trial_map.cost_to_go(goal, ahead, xy, weights)
+    return trial_map.cost_to_go(goal, ahead, xy, weighing)
 
 
 def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
@@ -322,17 +342,15 @@ def descend(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: floa
 
 
 def guard(trial_map: TrialMap, xy: tuple[float, float], goal_bearing_deg: float, goal_distance_m: float,
-          direction_deg: float, safe: np.ndarray, slack_m: float, soft_weight: float, soft_margin_m: float,
-          unseen_weight: float = 0.0, step_m: float = NOMAD.step_m) -> int | None:
+          direction_deg: float, safe: np.ndarray, slack_m: float, weighing: Weighing,
+          step_m: float = NOMAD.step_m) -> int | None:
     """[ours] The map guard: None if a step toward ``direction_deg`` (goal-relative) lands where the way to
-    the goal is at most ``slack_m`` longer than from the best safe step's landing, else that best step.
-    The way is weighed ``soft_weight`` in the infrared's soft band and not at all near
-    the sonar's echoes: a phantom must not turn the robot away from a door it may go and look at. None too
-    when no safe step leads anywhere (the map knows nothing to guard with)."""
+    the goal, weighed by ``weighing`` (:meth:`Weighing.for_guard`), is at most ``slack_m`` longer than from
+    the best safe step's landing, else that best step. None too when no safe step leads anywhere (the map
+    knows nothing to guard with)."""
     n = len(safe)
     directions = np.r_[direction_deg, np.arange(n) * 360.0 / n]
-    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m,
-                         (soft_weight, soft_margin_m, 0.0, unseen_weight))
+    cost = landing_costs(trial_map, xy, goal_bearing_deg, goal_distance_m, directions, step_m, weighing)
     landing = np.where(safe, cost[1:], np.inf)
     best = int(np.argmin(landing))
     if not np.isfinite(landing[best]) or cost[0] <= landing[best] + slack_m:
