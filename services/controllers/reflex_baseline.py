@@ -27,8 +27,9 @@ class ReflexController:
     event_source = "reflex"
 
     def __init__(self, config: LearnerConfig | None = None, sensing: SensingConfig = DEFAULT_SENSING):
-        self.core = Learner(config if config is not None else LearnerConfig(), np.random.default_rng(0),
-                            sensing=sensing)
+        # per-trial memory only: the trial map is not kept from one trial to the next (that is learning)
+        config = (config if config is not None else LearnerConfig()).with_overrides({"reflex.map_across_trials": False})
+        self.core = Learner(config, np.random.default_rng(0), sensing=sensing)
         self.reset()
 
     @property
