@@ -127,8 +127,9 @@ class ReflexConfig:
     map_across_trials: bool = True
     #: [ours] the map guard (trial_map.guard): a step, the network's, the reflexes' or a neighbour's lent
     #: pa, whose landing's way to the goal on the map is more than map_guard_m longer than the best safe
-    #: step's (0.13 m: half a step, so a move within about 60 deg of the way passes in the open) is replaced
-    #: by that step. Off: only the follower uses the map.
+    #: step's (0.13 m: half a step, so a move within about 60 deg of the way passes in the open) is refused:
+    #: the network's goes to the reflexes, a reflex's or a lent pa becomes that best step. Off: only the
+    #: follower uses the map.
     map_guard: bool = True
     map_guard_m: NonNegative = 0.13
     #: the guard's way weighs each cell within map_guard_soft_margin_m beyond the map's clearance up to

@@ -332,7 +332,7 @@ class Learner:
 
     def _map_way(self, x: np.ndarray, obs: Observation, direction_deg: float) -> int | None:
         """[ours] The map guard (ReflexConfig.map_guard, trial_map.guard): None if a step toward
-        ``direction_deg`` keeps to the map's way to the goal, else the map's step."""
+        ``direction_deg`` keeps to the map's way to the goal, else the best safe step along that way."""
         trial = self._trial
         if trial.map is None or not self.config.reflex.map_guard:
             return None
