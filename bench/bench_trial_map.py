@@ -72,9 +72,9 @@ def main() -> None:
     print(f"{'map guard (see + guard)':<28} {guard_s * 1e6:>10.0f} {guard_s / hand_s:>12.1f}")
     per_step = {}
     for guarded in (False, True):
-        config = LearnerConfig().with_overrides({"reflex.map_guard": guarded})
+        learner_config = LearnerConfig().with_overrides({"reflex.map_guard": guarded})
         start = time.perf_counter()
-        rows = run_learner_seed(args.world, 0, args.trials, None, config=config)
+        rows = run_learner_seed(args.world, 0, args.trials, None, config=learner_config)
         per_step[guarded] = (time.perf_counter() - start) / sum(r["steps"] for r in rows)
     print(f"{args.world}, seed 0, {args.trials} trials: a control step with the map guard costs "
           f"{per_step[True] / per_step[False]:.2f}x one without ({per_step[False] * 1e3:.1f} ms without)")

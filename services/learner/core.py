@@ -159,7 +159,8 @@ class Learner:
         self.mode = "learn"
         self.trials_done = 0
         self.steps_done = 0
-        self._map = self._trial_map()  # [ours] kept from trial to trial (ReflexConfig.map_across_trials)
+        # [ours] the map kept from trial to trial (ReflexConfig.map_across_trials); None: a new one each trial
+        self._map = self._trial_map() if self.config.reflex.map_across_trials else None
         self._guard_weighing = Weighing.for_guard(self.config.reflex)
         self._trial = self._new_trial()
 
@@ -172,10 +173,10 @@ class Learner:
 
     def _new_trial(self) -> _Trial:
         cfg = self.config
-        if self._map is not None and cfg.reflex.map_across_trials:
+        if self._map is not None:
             self._map.weaken()
         return _Trial(boundary=BoundaryFollower(cfg.reflex),
-                      map=self._map if cfg.reflex.map_across_trials else self._trial_map(),
+                      map=self._map if self._map is not None else self._trial_map(),
                       loops=LoopEscape(cfg.loop_radius_m, cfg.loop_min_steps, cfg.escape_steps))
 
     def _trial_map(self) -> TrialMap | None:
@@ -699,7 +700,7 @@ class Learner:
     def state(self) -> dict:
         state = {"network": self.net.state(), "rng": self.rng.bit_generator.state,
                  "trials_done": self.trials_done, "steps_done": self.steps_done, "config": self.config.to_dict()}
-        if self._map is not None and self.config.reflex.map_across_trials:
+        if self._map is not None:
             state["map"] = self._map.state()
         return state
 

@@ -186,7 +186,7 @@ class TrialMap:
         self.ir = {(int(a), int(b)): int(n) for a, b, n in state["ir"]}
         self.sonar = {(int(a), int(b)): int(n) for a, b, n in state["sonar"]}
         self.bumps = {(int(a), int(b)) for a, b in state["bumps"]}
-        self.seen_free = {(int(a), int(b)) for a, b in state.get("seen_free", ())}
+        self.seen_free = {(int(a), int(b)) for a, b in state["seen_free"]}
         self._changed = True
 
     def obstacles(self) -> list[tuple[int, int]]:
@@ -258,23 +258,25 @@ class TrialMap:
             weight += weighing.sonar_weight * (self._clearance(soft, lo, hi) < reach)
         if weighing.unseen_weight:
             # the free-space assumption, tempered: a cell no ray has crossed costs more than one seen free
-            seen_free = np.zeros(blocked.shape, dtype=bool)
-            at = np.asarray(list(self.seen_free), dtype=int).reshape(-1, 2) - lo
-            at = at[np.all((at >= 0) & (at < np.asarray(blocked.shape)), axis=1)]
-            seen_free[at[:, 0], at[:, 1]] = True
-            weight += weighing.unseen_weight * ~seen_free
+            weight += weighing.unseen_weight * ~_mask(self.seen_free, lo, hi)
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
         self._field, self._changed = (origin, goal_cell, {**fields, weighing: field_}), False
         return origin, field_
 
     def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Each cell's distance (m) to the nearest of ``cells``, over the box ``lo``..``hi``."""
-        occupied = np.zeros(tuple(hi - lo), dtype=bool)
         if not cells:
-            return np.full(occupied.shape, np.inf)
-        at = np.asarray(cells, dtype=int) - lo
-        occupied[at[:, 0], at[:, 1]] = True
-        return distance_transform_edt(~occupied) * self.cell_m
+            return np.full(tuple(hi - lo), np.inf)
+        return distance_transform_edt(~_mask(cells, lo, hi)) * self.cell_m
+
+
+def _mask(cells, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The box ``lo``..``hi`` as a grid, True at each of ``cells`` inside it."""
+    mask = np.zeros(tuple(hi - lo), dtype=bool)
+    at = np.asarray(list(cells), dtype=int).reshape(-1, 2) - lo
+    at = at[np.all((at >= 0) & (at < np.asarray(mask.shape)), axis=1)]
+    mask[at[:, 0], at[:, 1]] = True
+    return mask
 
 
 def _cells(evidence: dict[tuple[int, int], int]) -> np.ndarray:

@@ -52,7 +52,7 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
         "trials": len(every),
         "reached_trials": sum(bool(r["reached"]) for r in every),
         "reached": sum(bool(r["reached"]) for r in every) / len(every),
-        "trial1_median": statistics.median(_ratio(rs[0]) for rs in trials.values()),
+        "trial1_median": statistics.median(first for first, _ in first_last.values()),
         "last_median": statistics.median(last for _, last in first_last.values()),
         "good_seeds": len(good),
         "good_seed_list": good,
