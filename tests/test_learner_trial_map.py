@@ -149,10 +149,10 @@ def test_the_learner_keeps_its_map_from_trial_to_trial_and_in_its_checkpoint(acr
     learner.observe(_wall_ahead_obs(3.0), Feedback(z=-1.0))
     learner.end_trial()
     learner.start_trial()
-    held = learner._trial.map
+    held = learner.trial_map
     assert held is not None and (len(held.obstacles()) > 0) == across
     state = loads(dumps(learner.state()))
     assert ("map" in state) == across
     again = Learner(cfg)
     again.load_state(state)
-    assert again._trial.map is not None and again._trial.map.obstacles() == held.obstacles()
+    assert again.trial_map is not None and again.trial_map.obstacles() == held.obstacles()

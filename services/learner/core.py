@@ -193,6 +193,11 @@ class Learner:
         self._trial = self._new_trial()
 
     @property
+    def trial_map(self) -> TrialMap | None:
+        """[ours] The map this trial leads by (None without the map follower): for plots and diagnosis."""
+        return self._trial.map
+
+    @property
     def learning(self) -> bool:
         return self.mode == "learn"
 
