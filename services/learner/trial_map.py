@@ -92,8 +92,7 @@ class TrialMap:
     seen_free: set[tuple[int, int]] = field(default_factory=set)  # cells a ray has passed or the body stood on
     #: origin, goal cell, and the cost-to-go fields computed since the last change, by their weights
     _field: tuple[tuple[int, int], tuple[int, int], dict[Weighing, np.ndarray]] | None = None
-    _changed: bool = True  # a cell started or stopped holding a hit or a bump
-    _seen_changed: bool = True  # a cell was first seen free (only a way that weighs the unseen depends on it)
+    _changed: bool = True
 
     @classmethod
     def from_config(cls, config: ReflexConfig, ir_seen_m: float) -> TrialMap:
@@ -152,7 +151,7 @@ class TrialMap:
     def _pass(self, cell: tuple[int, int]) -> None:
         if cell not in self.seen_free:
             self.seen_free.add(cell)
-            self._seen_changed = True
+            self._changed = True
 
     def bump(self, xy: tuple[float, float], heading_deg: float) -> None:
         """A step toward ``heading_deg`` collided with the body's centre at ``xy``: something is at its front."""
@@ -230,24 +229,19 @@ class TrialMap:
 
     def _cost_field(self, goal, robot, points, weighing: Weighing) -> tuple[tuple[int, int], np.ndarray]:
         goal_cell = self.cell(*goal)
-        kept: tuple[tuple[int, int], dict[Weighing, np.ndarray]] = ((0, 0), {})  # same echoes, bumps and goal
-        box = None
+        kept: tuple[tuple[int, int], dict[Weighing, np.ndarray]] = ((0, 0), {})  # same map and goal
         if self._field is not None and not self._changed and self._field[1] == goal_cell:
             origin, _, fields = self._field
-            if self._seen_changed:
-                # only the fields that do not weigh the unseen still hold, on the box they would be computed on now
-                box = lo, hi, _, _ = self._box(goal_cell, robot)
-                fields = {k: f for k, f in fields.items()
-                          if not k.unseen_weight and origin == tuple(lo) and f.shape == tuple(hi - lo)}
-                if weighing in fields:
-                    self._field, self._seen_changed = (origin, goal_cell, fields), False
-                    return origin, fields[weighing]
             kept = (origin, fields)
             if weighing in fields:
                 rc = self._index(points, origin)
                 if rc.min() >= 0 and np.all(rc < np.asarray(fields[weighing].shape)):
                     return origin, fields[weighing]
-        lo, hi, seen, soft = box if box is not None else self._box(goal_cell, robot)
+        seen = sorted(c for c, n in self.ir.items() if n > 0)
+        soft = sorted(c for c, n in self.sonar.items() if n > 0)
+        known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
+        pad = math.ceil(self.pad_m / self.cell_m)
+        lo, hi = known.min(axis=0) - pad, known.max(axis=0) + pad + 1
         origin = (int(lo[0]), int(lo[1]))
         # the fields of another weighing are kept if they cover the same box
         fields = {k: f for k, f in kept[1].items() if kept[0] == origin and f.shape == tuple(hi - lo)}
@@ -266,17 +260,8 @@ class TrialMap:
             # the free-space assumption, tempered: a cell no ray has crossed costs more than one seen free
             weight += weighing.unseen_weight * ~_mask(self.seen_free, lo, hi)
         field_ = _shortest_ways(blocked, weight, (goal_cell[0] - origin[0], goal_cell[1] - origin[1]), self.cell_m)
-        self._field, self._changed, self._seen_changed = (origin, goal_cell, {**fields, weighing: field_}), False, False
+        self._field, self._changed = (origin, goal_cell, {**fields, weighing: field_}), False
         return origin, field_
-
-    def _box(self, goal_cell: tuple[int, int], robot) -> tuple[np.ndarray, np.ndarray, list, list]:
-        """The field's box ``lo``..``hi`` (cells): what the map holds, the goal and the robot, padded; and the
-        infrared and sonar cells that hold a hit."""
-        seen = sorted(c for c, n in self.ir.items() if n > 0)
-        soft = sorted(c for c, n in self.sonar.items() if n > 0)
-        known = np.asarray([*self.bumps, *seen, *soft, goal_cell, self.cell(*robot)])
-        pad = math.ceil(self.pad_m / self.cell_m)
-        return known.min(axis=0) - pad, known.max(axis=0) + pad + 1, seen, soft
 
     def _clearance(self, cells: list[tuple[int, int]], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Each cell's distance (m) to the nearest of ``cells``, over the box ``lo``..``hi``."""
