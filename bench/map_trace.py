@@ -46,6 +46,7 @@ def main() -> None:
     at.add_argument("--step", type=int, help="the step drawn (1 = the first)")
     at.add_argument("--box", help="X0,X1,Y0,Y1: the last step whose true position is inside")
     ap.add_argument("--ahead", type=int, default=60, help="believed steps drawn after it")
+    ap.add_argument("--noise-scale", type=float, default=1.0, help="the simulator's noise, scaled")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a learner setting")
     ap.add_argument("--out", required=True, help="the PNG written")
     args = ap.parse_args()
@@ -56,7 +57,7 @@ def main() -> None:
     world = resolve_worlds([args.world])[0][1]
     settings = [parse_setting_arg(s) for s in args.set]
     config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
-    robot = LocalRobot(world, seed=args.seed)
+    robot = LocalRobot(world, seed=args.seed, noise_scale=args.noise_scale)
     learner = Learner(config, rng=np.random.default_rng(args.seed))
     truth: list[tuple[float, float]] = []
     believed: list = []  # each step's Observation
