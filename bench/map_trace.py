@@ -33,6 +33,7 @@ import numpy as np
 from services.learner.core import Learner
 from services.learner.trial_map import Weighing
 from services.local_robot import LocalRobot, run_learning_trial
+from services.simulator.config import SimConfig
 from teseo.analysis.world_plot import draw_world
 from teseo.experiment.suite_runner import default_max_steps, learner_config, parse_setting_arg, resolve_worlds
 
@@ -47,7 +48,8 @@ def main() -> None:
     at.add_argument("--box", help="X0,X1,Y0,Y1: the last step whose true position is inside")
     ap.add_argument("--ahead", type=int, default=60, help="believed steps drawn after it")
     ap.add_argument("--noise-scale", type=float, default=1.0, help="the simulator's noise, scaled")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a learner setting")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a learner setting, or sim.KEY=VALUE a simulator one (as teseo suite --set)")
     ap.add_argument("--out", required=True, help="the PNG written")
     args = ap.parse_args()
     box = [float(v) for v in args.box.split(",")] if args.box else None
@@ -57,7 +59,8 @@ def main() -> None:
     world = resolve_worlds([args.world])[0][1]
     settings = [parse_setting_arg(s) for s in args.set]
     config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
-    robot = LocalRobot(world, seed=args.seed, noise_scale=args.noise_scale)
+    sim = SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
+    robot = LocalRobot(world, seed=args.seed, noise_scale=args.noise_scale, sim=sim)
     learner = Learner(config, rng=np.random.default_rng(args.seed))
     truth: list[tuple[float, float]] = []
     believed: list = []  # each step's Observation
