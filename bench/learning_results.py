@@ -19,6 +19,7 @@ from multiprocessing import Pool
 
 from services.simulator.oracle import oracle_length_m, step_limit_for
 from services.simulator.world import load_world
+from teseo.analysis.suite_tables import world_summary
 from teseo.experiment.seed_runs import (
     add_run_arguments,
     never_found,
@@ -66,6 +67,9 @@ def main() -> None:
           f"in {good}/{len(results)} seeds (paper: ~10 m = 1.03x)")
     print(f"  of the {len(results) - good} others, {never} had no trial within 1.15x in trials 1-{last} (a route "
           f"never found) and {len(results) - good - never} had one (a route found, then lost or a late collision)")
+    suite_good = world_summary([r for rows in results for r in rows[:last]])["good_seeds"]
+    print(f"  by teseo suite's rule (each of trials {last - 2}-{last} within 1.15x, no collision; issue 23): "
+          f"{suite_good}/{len(results)} seeds")
     within = sum(r["ratio"] <= 1.1 for rows in results for r in rows)
     print(f"trials with a path <= 1.1x the oracle ({1.1 * oracle:.2f} m, bench/deep_rl.py's default bar): "
           f"{within}/{total}")
