@@ -10,6 +10,7 @@
     teseo worlds [--json] | teseo worlds generate --seed N [--kind K] [--count K] --out FILE|DIR
     teseo oracle --world W
     teseo suite --world W [--world W2 ...] --seeds A-B --trials N --out DIR [--workers K] [--dask ADDRESS] ...
+    teseo compare A B [--world W ...] [--boot N]
     teseo linkem --listen HOST:PORT --target HOST:PORT [--latency S] [--jitter S] [--outage-every S] ...
     teseo conformance --robot ID [--config PROFILE] [--connect EP ...] [--body NAME]
 
@@ -28,6 +29,7 @@ import sys
 from collections.abc import Sequence
 
 from teseo.commands import (
+    compare,
     conformance,
     evaluation,
     export,
@@ -47,7 +49,8 @@ from teseo.commands.common import LOG_LEVELS
 log = logging.getLogger("teseo.cli")
 
 #: The subcommands, in the order ``teseo --help`` lists them.
-COMMANDS = (service, router, run, evaluation, plot, worlds, oracle, record, replay, linkem, conformance, suite, export)
+COMMANDS = (service, router, run, evaluation, plot, worlds, oracle, record, replay, linkem, conformance, suite, compare,
+            export)
 
 
 def _version() -> str:
