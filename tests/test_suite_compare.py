@@ -64,6 +64,13 @@ def test_identical_runs_differ_by_nothing_and_only_common_jobs_are_compared():
         compare(a, _job("other", 0, GOOD))
 
 
+def test_worlds_of_one_seed_each_are_resampled_together_not_left_without_spread():
+    a = [r for w in range(20) for r in _job(f"gen_{w}", 0, SLOW)]
+    b = [r for w in range(20) for r in _job(f"gen_{w}", 0, GOOD if w < 5 else SLOW)]
+    good = compare(a, b, boot=500).differences[0]
+    assert good.diff == 5.0 and good.low < 5.0 < good.high
+
+
 def test_teseo_compare_prints_the_table_and_refuses_a_missing_folder(tmp_path, capsys):
     a, b = _runs(b_good=6)
     for name, rows in (("a", a), ("b", b)):

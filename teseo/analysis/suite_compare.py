@@ -8,7 +8,7 @@ metric's difference is judged on the pairs (``teseo compare A B``, docs/running.
   p-value of that split under "no difference";
 * **reached trials, collisions, last-3 median (× oracle), jobs worse than their trial 1**: B − A with a 90%
   interval from a bootstrap over the jobs, stratified by world (each world's seeds resampled with
-  replacement, the same pairs in A and B).
+  replacement, the same pairs in A and B; worlds run on one seed only are resampled together).
 
 Why: on five seeds a world's good seeds move by three from one seed set to the next with the same learner
 (docs/notes/2026-12-25-band-and-drift.md), more than most changes move them. Pure: numpy, no files.
@@ -86,6 +86,18 @@ class Comparison:
         return mcnemar_p(self.good_a_only, self.good_b_only)
 
 
+def _strata(jobs: Sequence[tuple[str, int]]) -> list[np.ndarray]:
+    """The bootstrap's strata, as indices into ``jobs``: each world with two seeds or more is one; the worlds
+    with one seed (a folder of generated worlds run on one seed) are pooled into one, which a resample of
+    one job would leave without any spread."""
+    by_world: dict[str, list[int]] = {}
+    for i, (world, _) in enumerate(jobs):
+        by_world.setdefault(world, []).append(i)
+    strata = [np.asarray(ix) for ix in by_world.values() if len(ix) > 1]
+    single = [ix[0] for ix in by_world.values() if len(ix) == 1]
+    return strata + ([np.asarray(single)] if single else [])
+
+
 def _stat(values: np.ndarray, metric: str) -> float:
     return float(np.median(values)) if metric == "last_median" else float(values.sum())
 
@@ -102,8 +114,7 @@ def compare(rows_a: Iterable[dict], rows_b: Iterable[dict], boot: int = 2000, se
     jobs = sorted(set(a) & set(b))
     if not jobs:
         raise ValueError("the two runs have no world × seed in common")
-    strata = [np.asarray([i for i, job in enumerate(jobs) if job[0] == world])
-              for world in sorted({job[0] for job in jobs})]
+    strata = _strata(jobs)
     rng = np.random.default_rng(seed)
     picks = np.concatenate([s[rng.integers(0, len(s), size=(boot, len(s)))] for s in strata], axis=1)
     differences = []
