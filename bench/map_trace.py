@@ -32,10 +32,9 @@ import numpy as np
 
 from services.learner.core import Learner
 from services.learner.trial_map import Weighing
-from services.local_robot import LocalRobot, run_learning_trial
 from services.simulator.config import SimConfig
 from teseo.analysis.world_plot import draw_world
-from teseo.experiment.suite_runner import default_max_steps, learner_config, parse_setting_arg, resolve_worlds
+from teseo.experiment.suite_runner import learner_config, parse_setting_arg, resolve_worlds, run_learner_seed
 
 
 def main() -> None:
@@ -60,32 +59,31 @@ def main() -> None:
     settings = [parse_setting_arg(s) for s in args.set]
     config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
     sim = SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
-    robot = LocalRobot(world, seed=args.seed, noise_scale=args.noise_scale, sim=sim)
-    learner = Learner(config, rng=np.random.default_rng(args.seed))
-    truth: list[tuple[float, float]] = []
-    believed: list = []  # each step's Observation
+    truth: list[tuple[float, float]] = [(world.start.x, world.start.y)]  # where each observation was taken
+    believed: list = []  # each observation of the trial drawn
     reasons: list[str] = []
     kept: dict = {}
+    learner: list[Learner] = []
 
-    def on_observe(obs) -> None:
-        believed.append(obs)
+    def on_observe(trial: int, obs) -> None:
+        if trial == args.trial:
+            believed.append(obs)
 
-    def on_step(decision, step) -> None:
-        truth.append((step.truth.pose.x, step.truth.pose.y))
+    def on_step(trial: int, decision, step) -> None:
+        if trial != args.trial:
+            return
         reasons.append(decision.reason)
-        k = len(truth)
-        inside = box is not None and box[0] < truth[-1][0] < box[1] and box[2] < truth[-1][1] < box[3]
+        k = len(reasons)  # the decision taken on observation k (1 = the first), from truth[k - 1]
+        x, y = truth[k - 1]
+        inside = box is not None and box[0] < x < box[1] and box[2] < y < box[3]
         if inside or k == args.step:
-            kept.update(step=k, map=copy.deepcopy(learner.trial_map), obs=believed[-1])
+            kept.update(step=k, map=copy.deepcopy(learner[0].trial_map), obs=believed[-1])
+        truth.append((step.truth.pose.x, step.truth.pose.y))
 
-    try:
-        for trial in range(1, args.trial + 1):
-            drawn = trial == args.trial
-            row = run_learning_trial(robot, learner, trial, default_max_steps(world), args.seed,
-                                     on_step=on_step if drawn else None, on_observe=on_observe if drawn else None)
-            print(f"trial {trial}: reached {row['reached']}, {row['steps']} steps")
-    finally:
-        robot.close()
+    rows = run_learner_seed(world, args.seed, args.trial, None, args.noise_scale, config, sim, on_step=on_step,
+                            on_observe=on_observe, on_learner=learner.append)
+    for row in rows:
+        print(f"trial {row['trial']}: reached {row['reached']}, {row['steps']} steps")
     if not kept or kept["map"] is None:
         raise SystemExit("no such step in the trial (or the learner keeps no map)")
 
@@ -116,7 +114,7 @@ def main() -> None:
         if cells:
             at_ = np.asarray(cells) * cell + cell / 2
             ax.scatter(at_[:, 0], at_[:, 1], s=size, c=colour, marker=marker)
-    true_path = np.asarray(truth[:k])
+    true_path = np.asarray(truth[:k])  # up to where observation k was taken
     seen_path = np.asarray([o.odom[:2] for o in believed[:k]])
     ahead = np.asarray([o.odom[:2] for o in believed[k:k + args.ahead]]).reshape(-1, 2)
     ax.plot(true_path[:, 0], true_path[:, 1], "b-", lw=0.7, label="true path")

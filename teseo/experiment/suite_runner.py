@@ -219,21 +219,27 @@ def learner_config(controller: str, overrides: dict) -> LearnerConfig:
 
 def run_learner_seed(world: World | str, seed: int, trials: int, max_steps: int | None, noise_scale: float = 1.0,
                      config: LearnerConfig | None = None, sim: SimConfig | None = None,
-                     on_step: Callable[..., None] | None = None) -> list[dict]:
+                     on_step: Callable[..., None] | None = None, on_observe: Callable[..., None] | None = None,
+                     on_learner: Callable[[Learner], None] | None = None) -> list[dict]:
     """One seed's trials of the learner core on :class:`LocalRobot`, as ``teseo run --seed S`` runs them; a
     row per trial: world, controller, seed, trial, every key of :func:`run_learning_trial`, the oracle's
     length, ``ratio`` (path / oracle) and the network's size after the trial. ``max_steps`` None: the
-    world's :func:`default_max_steps`. ``on_step(trial, decision, step)``, if given, sees every step."""
+    world's :func:`default_max_steps`. If given, ``on_step(trial, decision, step)`` sees every step,
+    ``on_observe(trial, observation)`` every observation before the learner does, and ``on_learner(learner)``
+    the learner once, before the first trial (bench/map_trace.py reads its map at a step)."""
     world = load_world(world) if isinstance(world, str) else world
     oracle = oracle_length_m(world)
     max_steps = max_steps if max_steps is not None else default_max_steps(world)
     robot = LocalRobot(world, seed=seed, noise_scale=noise_scale, sim=sim)
     learner = Learner(config, rng=np.random.default_rng(seed))
+    if on_learner is not None:
+        on_learner(learner)
     rows = []
     try:
         for trial in range(1, trials + 1):
             row = run_learning_trial(robot, learner, trial, max_steps, seed,
-                                     on_step=None if on_step is None else functools.partial(on_step, trial))
+                                     on_step=None if on_step is None else functools.partial(on_step, trial),
+                                     on_observe=None if on_observe is None else functools.partial(on_observe, trial))
             rows.append({"world": world.name, "controller": "teseo", "seed": seed, "trial": trial, **row,
                          "oracle_length_m": oracle, "ratio": row["path_length_m"] / oracle, **learner.counts()})
     finally:
