@@ -80,5 +80,9 @@ def test_teseo_compare_prints_the_table_and_refuses_a_missing_folder(tmp_path, c
     out = capsys.readouterr().out
     assert "10 jobs in both runs" in out and "good in one run only: A 0, B 6" in out
     assert out.splitlines()[2].split()[2:5] == ["0", "6", "+6"]  # good seeds: A, B, B - A
+    assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--boot", "300", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["overall"]["metrics"]["good"]["diff"] == 6.0 and data["overall"]["good_b_only"] == 6
+    assert list(data["worlds"]) == ["w"]
     with pytest.raises(SystemExit, match="no suite.jsonl"):
         main(["compare", str(tmp_path / "a"), str(tmp_path / "missing")])

@@ -134,6 +134,15 @@ def compare(rows_a: Iterable[dict], rows_b: Iterable[dict], boot: int = 2000, se
                       tuple(differences))
 
 
+def as_dict(c: Comparison) -> dict:
+    """The comparison as plain data (``teseo compare --json``): jobs, the McNemar counts and p-value, and per
+    metric a, b, diff, low, high."""
+    return {"jobs": c.jobs, "only_a": c.only_a, "only_b": c.only_b, "good_a_only": c.good_a_only,
+            "good_b_only": c.good_b_only, "mcnemar_p": c.mcnemar_p,
+            "metrics": {d.metric: {"a": d.a, "b": d.b, "diff": d.diff, "low": d.low, "high": d.high}
+                        for d in c.differences}}
+
+
 def worlds_of(rows: Iterable[dict]) -> list[str]:
     """The worlds of ``rows``, in the order first seen."""
     return list(dict.fromkeys(row["world"] for row in rows))

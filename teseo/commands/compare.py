@@ -1,6 +1,6 @@
 """``teseo compare``: two ``teseo suite`` runs, job by job, with how sure the difference is.
 
-    teseo compare A B [--world W ...] [--boot N] [--seed S]
+    teseo compare A B [--world W ...] [--boot N] [--seed S] [--json]
 
 A and B are suite folders (or their suite.jsonl). The logic is :mod:`teseo.analysis.suite_compare`.
 """
@@ -8,6 +8,7 @@ A and B are suite folders (or their suite.jsonl). The logic is :mod:`teseo.analy
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -23,6 +24,7 @@ def add_parser(sub) -> None:
     p.add_argument("--world", action="append", default=None, metavar="W", help="only this world (repeatable)")
     p.add_argument("--boot", type=int, default=2000, metavar="N", help="bootstrap resamples (default 2000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="the bootstrap's seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print JSON (overall and per world) instead of tables")
     p.set_defaults(func=cmd_compare)
 
 
@@ -41,7 +43,7 @@ def _rows(spec: str) -> list[dict]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from teseo.analysis.suite_compare import compare, report, worlds_of
+    from teseo.analysis.suite_compare import as_dict, compare, report, worlds_of
 
     if args.boot < 1:
         raise SystemExit("teseo compare: --boot must be >= 1")
@@ -52,6 +54,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise SystemExit(f"teseo compare: {exc}") from None
     worlds = [w for w in worlds_of(rows_a) if w in set(worlds_of(rows_b)) and (not args.world or w in args.world)]
     per_world = {w: compare(rows_a, rows_b, args.boot, args.seed, [w]) for w in worlds}
-    print(report(overall, per_world))
+    if args.json:
+        print(json.dumps({"overall": as_dict(overall), "worlds": {w: as_dict(c) for w, c in per_world.items()}},
+                         indent=2))
+    else:
+        print(report(overall, per_world))
     sys.stdout.flush()
     return 0
