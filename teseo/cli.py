@@ -94,10 +94,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     sigterm_as_keyboard_interrupt()  # SIGTERM unwinds like Ctrl-C: every `with` closes what it opened
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a reader that went away is found here, in the handler below, not at exit
+        return code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`teseo compare A B | head`): no traceback; stdout is pointed at devnull so that
+        # the interpreter's own flush at exit does not fail again (Python docs, "Note on SIGPIPE")
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 def _with_config_file(args: argparse.Namespace, argv: list[str]) -> list[str]:

@@ -357,3 +357,14 @@ def test_eval_prints_a_table_by_default_and_json_with_the_flag(monkeypatch, caps
                                                     "mean_path_ratio  -"]
     assert main(["eval", "--checkpoint", "x", "--no-plots", "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {k: v for k, v in report.items() if k != "episodes"}
+
+
+def test_a_reader_that_goes_away_ends_the_command_without_a_traceback(subprocess_env):
+    """`teseo worlds | head -1`: the closed pipe is an exit code (141, as a shell gives), not a traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "teseo", "worlds"], env=subprocess_env, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the command writes anything
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141
+    assert "Traceback" not in err and "BrokenPipeError" not in err
