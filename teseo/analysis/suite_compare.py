@@ -105,9 +105,25 @@ def _stat(values: np.ndarray, metric: str) -> float:
 def compare(rows_a: Iterable[dict], rows_b: Iterable[dict], boot: int = 2000, seed: int = 0,
             worlds: Sequence[str] | None = None) -> Comparison:
     """A against B over the jobs both hold (of ``worlds`` only, if given); ``boot`` bootstrap resamples."""
+    return _compare_jobs(job_metrics(rows_a), job_metrics(rows_b), boot, seed, worlds)
+
+
+def compare_by_world(rows_a: Iterable[dict], rows_b: Iterable[dict], boot: int = 2000, seed: int = 0,
+                     worlds: Sequence[str] | None = None) -> tuple[Comparison, dict[str, Comparison]]:
+    """:func:`compare` over all jobs, and for each world both runs hold (of ``worlds`` only, if given) in
+    the order A first has them; each job's numbers are worked out once."""
+    rows_a, rows_b = list(rows_a), list(rows_b)
+    a, b = job_metrics(rows_a), job_metrics(rows_b)
+    overall = _compare_jobs(a, b, boot, seed, worlds)
+    in_b = set(worlds_of(rows_b))
+    names = [w for w in worlds_of(rows_a) if w in in_b and (worlds is None or w in worlds)]
+    return overall, {w: _compare_jobs(a, b, boot, seed, [w]) for w in names}
+
+
+def _compare_jobs(a: dict[tuple[str, int], dict[str, float]], b: dict[tuple[str, int], dict[str, float]],
+                  boot: int, seed: int, worlds: Sequence[str] | None) -> Comparison:
     if boot < 1:
         raise ValueError("boot must be >= 1")
-    a, b = job_metrics(rows_a), job_metrics(rows_b)
     if worlds is not None:
         a = {job: m for job, m in a.items() if job[0] in worlds}
         b = {job: m for job, m in b.items() if job[0] in worlds}

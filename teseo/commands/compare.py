@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 
@@ -43,21 +42,18 @@ def _rows(spec: str) -> list[dict]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from teseo.analysis.suite_compare import as_dict, compare, report, worlds_of
+    from teseo.analysis.suite_compare import as_dict, compare_by_world, report
 
     if args.boot < 1:
         raise SystemExit("teseo compare: --boot must be >= 1")
     rows_a, rows_b = _rows(args.a), _rows(args.b)
     try:
-        overall = compare(rows_a, rows_b, args.boot, args.seed, args.world)
+        overall, per_world = compare_by_world(rows_a, rows_b, args.boot, args.seed, args.world)
     except ValueError as exc:
         raise SystemExit(f"teseo compare: {exc}") from None
-    worlds = [w for w in worlds_of(rows_a) if w in set(worlds_of(rows_b)) and (not args.world or w in args.world)]
-    per_world = {w: compare(rows_a, rows_b, args.boot, args.seed, [w]) for w in worlds}
     if args.json:
         print(json.dumps({"overall": as_dict(overall), "worlds": {w: as_dict(c) for w, c in per_world.items()}},
                          indent=2))
     else:
         print(report(overall, per_world))
-    sys.stdout.flush()
     return 0
