@@ -11,6 +11,7 @@ from services.learner.checkpoint import dumps, loads
 from services.learner.config import LearnerConfig
 from services.learner.core import Feedback, Learner, Observation
 from services.learner.trial_map import TrialMap, Weighing, descend, guard, landing_costs
+from services.robot import NOMAD
 from services.sensing.core import code_ir, code_sonar
 
 NONE = 9.0  # a range beyond what either ranger counts as an echo
@@ -121,15 +122,59 @@ def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known
     assert guard(m, (0.0, 0.0), 0.0, 3.0, 180.0, np.zeros(16, dtype=bool), **band) is None  # nothing safe
 
 
+def _door_with_a_bump(m: TrialMap) -> None:
+    """A wall across the way at x = 1.5 with a 0.9 m door (y -0.45..0.45), and a bump in the door's middle,
+    where a collision with a post puts one when the step's heading was not the contact's bearing."""
+    _wall(m, 1.5, [y for y in np.arange(-4.0, 4.0, 0.1) if abs(y) > 0.45])
+    m.bump((1.5 - m.radius_m - m.cell_m / 2.0, 0.0), 0.0)
+
+
+def test_a_bump_closes_a_door_but_not_the_way_the_robot_has_trodden_through_it():
+    goal, here = (3.0, 0.0), np.array([[0.0, 0.0]])
+    untrodden = TrialMap(trodden_way=True)
+    _door_with_a_bump(untrodden)
+    [round_the_wall] = untrodden.cost_to_go(goal, here, (0.0, 0.0))
+    assert round_the_wall == math.inf or round_the_wall > 3.0 + 4.0  # the door is shut to the planner
+    trodden = TrialMap(trodden_way=True)
+    for x in np.arange(0.0, 3.01, NOMAD.step_m):  # an earlier trial drove straight through the door
+        trodden.see((float(x), 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))
+    trodden.weaken()  # a new trial
+    _door_with_a_bump(trodden)
+    [through] = trodden.cost_to_go(goal, here, (0.0, 0.0))
+    assert 3.0 <= through < round_the_wall - 2.0  # down the trodden line, through the door
+    off = TrialMap(trodden_way=False)
+    for x in np.arange(0.0, 3.01, NOMAD.step_m):
+        off.see((float(x), 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))
+    _door_with_a_bump(off)
+    assert not off.trodden and off.cost_to_go(goal, here, (0.0, 0.0))[0] == pytest.approx(round_the_wall)
+
+
+def test_an_echo_on_the_trodden_way_still_blocks_it():
+    m = TrialMap(trodden_way=True)
+    for x in np.arange(0.0, 3.01, NOMAD.step_m):
+        m.see((float(x), 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))
+    assert m.cell(1.5, 0.0) in m.trodden and m.cell(1.6, 0.0) in m.trodden  # the segments between steps too
+    _wall(m, 1.5, np.arange(-4.0, 4.0, 0.1))  # a wall where the last trial's dead reckoning drove
+    [way] = m.cost_to_go((3.0, 0.0), np.array([[0.0, 0.0]]), (0.0, 0.0))
+    assert way > 2 * math.hypot(1.5, 4.0)  # round the wall's ends, not along the trodden line through it
+
+
 def test_the_map_round_trips_through_a_checkpoint():
-    m = TrialMap()
+    m = TrialMap(trodden_way=True)
     m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # cells seen free
+    m.see((0.25, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # and trodden
     _wall(m, 1.5, [0.0, 0.1])
     m.sonar[m.cell(2.0, 2.0)] = 3
     m.bump((0.0, 0.0), 0.0)
     again = TrialMap()
     again.load_state(loads(dumps(m.state())))
-    assert m.seen_free and (again.ir, again.sonar, again.bumps, again.seen_free) == (m.ir, m.sonar, m.bumps, m.seen_free)
+    assert m.seen_free and m.trodden
+    assert (again.ir, again.sonar, again.bumps, again.seen_free, again.trodden) == (
+        m.ir, m.sonar, m.bumps, m.seen_free, m.trodden)
+    older = m.state()
+    del older["trodden"]  # a checkpoint written before the trodden way
+    again.load_state(older)
+    assert again.trodden == set()
 
 
 def _wall_ahead_obs(distance_m: float) -> Observation:

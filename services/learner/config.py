@@ -120,6 +120,11 @@ class ReflexConfig:
     map_sonar_weight: NonNegative = 20.0
     #: how far beyond what it holds, the robot and the goal the map extends (m): free until seen
     map_pad_m: Positive = 1.5
+    #: [ours] the trodden way (trial_map.py): a cell the body's centre has crossed, in this trial or an
+    #: earlier one, is blocked only by an infrared echo in it, not by a bump's or an echo's margin: one
+    #: bump by a door post must not shut a door the robot has driven through. Training sets:
+    #: notes/2026-12-25-trodden-way.md
+    map_trodden_way: bool = True
     #: [ours] the map is kept from trial to trial (each trial's odometry starts in the same frame), each echo
     #: it holds weakened to one hit at a new trial (the first ray through takes back one that dead
     #: reckoning misplaced): what trial 1 found blocked, the next ones know (trial_map.py). False: a new map

@@ -20,6 +20,11 @@ map is kept from trial to trial: ReflexConfig.map_across_trials, :meth:`TrialMap
   clears the map, so a stray echo does not wall a door up for good.
 * **bumps**: where the front of the body was when a step collided: what the rangers cannot see (the
   door posts). Rays pass through those, so only the body takes a bump back.
+* **the trodden way**: every cell the body's centre has crossed, this trial or an earlier one
+  (ReflexConfig.map_trodden_way). The body fitted there, so only an infrared echo in the cell itself
+  blocks it, not a margin or a bump nearby: a bump is placed at the front of the body, not where the
+  contact was, and one by a door post otherwise shuts a door the robot drove through in every trial
+  before (docs/notes/2026-12-25-trodden-way.md).
 * A map that walls the robot in is forgotten (:func:`descend`): the robot got there, so dead reckoning
   drifted between the walls it holds.
 * At a new trial every echo is weakened to one hit (:meth:`TrialMap.weaken`), so the first ray through
@@ -90,6 +95,10 @@ class TrialMap:
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
     bumps: set[tuple[int, int]] = field(default_factory=set)
     seen_free: set[tuple[int, int]] = field(default_factory=set)  # cells a ray has passed or the body stood on
+    #: cells the body's centre has crossed, this trial and the earlier ones (:attr:`trodden_way`)
+    trodden: set[tuple[int, int]] = field(default_factory=set)
+    trodden_way: bool = _DEFAULT.map_trodden_way
+    _last_xy: tuple[float, float] | None = None  # the centre at the last :meth:`see` of this trial
     #: origin, goal cell, and the cost-to-go fields computed since the last change, by their weights
     _field: tuple[tuple[int, int], tuple[int, int], dict[Weighing, np.ndarray]] | None = None
     _changed: bool = True
@@ -98,7 +107,8 @@ class TrialMap:
     def from_config(cls, config: ReflexConfig, ir_seen_m: float) -> TrialMap:
         return cls(cell_m=config.map_cell_m, ir_seen_m=ir_seen_m, sonar_seen_m=config.map_sonar_seen_m,
                    margin_m=config.map_margin_m, soft_margin_m=config.map_soft_margin_m,
-                   soft_weight=config.map_soft_weight, sonar_weight=config.map_sonar_weight, pad_m=config.map_pad_m)
+                   soft_weight=config.map_soft_weight, sonar_weight=config.map_sonar_weight, pad_m=config.map_pad_m,
+                   trodden_way=config.map_trodden_way)
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         return math.floor(x / self.cell_m), math.floor(y / self.cell_m)
@@ -107,6 +117,8 @@ class TrialMap:
         """One step's rangers: ``ir_m`` and ``sonar_m`` (m from the body's surface) along the absolute
         bearings ``bearing_deg`` (odometry frame), seen from the centre at ``xy``."""
         self._body(xy)
+        if self.trodden_way:
+            self._tread(xy)
         for bearing, ir, sonar in zip(np.radians(bearing_deg), np.asarray(ir_m, dtype=float),
                                       np.asarray(sonar_m, dtype=float), strict=True):
             c, s = math.cos(bearing), math.sin(bearing)
@@ -129,6 +141,17 @@ class TrialMap:
                     if held or cell in self.bumps:
                         self.bumps.discard(cell)
                         self._changed = True
+
+    def _tread(self, xy: tuple[float, float]) -> None:
+        """The centre went from the last step's position to ``xy``: every cell on the segment is trodden."""
+        a = xy if self._last_xy is None else self._last_xy
+        n = max(1, math.ceil(2.0 * math.hypot(xy[0] - a[0], xy[1] - a[1]) / self.cell_m))
+        for t in np.linspace(0.0, 1.0, n + 1):
+            cell = self.cell(a[0] + t * (xy[0] - a[0]), a[1] + t * (xy[1] - a[1]))
+            if cell not in self.trodden:
+                self.trodden.add(cell)
+                self._changed = True
+        self._last_xy = (float(xy[0]), float(xy[1]))
 
     def _ray(self, evidence: dict[tuple[int, int], int], xy, c: float, s: float, r: float, seen_m: float) -> None:
         """One ray: a hit where it ended (if nearer than ``seen_m``), one hit taken back from each cell it
@@ -167,6 +190,7 @@ class TrialMap:
         for evidence in (self.ir, self.sonar):
             for cell, n in evidence.items():
                 evidence[cell] = min(n, 1)
+        self._last_xy = None
 
     def forget(self) -> None:
         """Everything the map holds, gone (:func:`descend`, when the map walls the robot in)."""
@@ -174,19 +198,23 @@ class TrialMap:
         self.sonar.clear()
         self.bumps.clear()
         self.seen_free.clear()
+        self.trodden.clear()
+        self._last_xy = None
         self._changed = True
 
     def state(self) -> dict:
         """What the map holds, for a checkpoint (the learner's state, with ReflexConfig.map_across_trials)."""
         return {"ir": _cells(self.ir), "sonar": _cells(self.sonar),
                 "bumps": np.asarray(sorted(self.bumps), dtype=np.int64).reshape(-1, 2),
-                "seen_free": np.asarray(sorted(self.seen_free), dtype=np.int64).reshape(-1, 2)}
+                "seen_free": np.asarray(sorted(self.seen_free), dtype=np.int64).reshape(-1, 2),
+                "trodden": np.asarray(sorted(self.trodden), dtype=np.int64).reshape(-1, 2)}
 
     def load_state(self, state: dict) -> None:
         self.ir = {(int(a), int(b)): int(n) for a, b, n in state["ir"]}
         self.sonar = {(int(a), int(b)): int(n) for a, b, n in state["sonar"]}
         self.bumps = {(int(a), int(b)) for a, b in state["bumps"]}
         self.seen_free = {(int(a), int(b)) for a, b in state["seen_free"]}
+        self.trodden = {(int(a), int(b)) for a, b in state.get("trodden", ())}  # a checkpoint from before it: none
         self._changed = True
 
     def obstacles(self) -> list[tuple[int, int]]:
@@ -250,6 +278,11 @@ class TrialMap:
         # a bump (a door post, which stands inside a door's jambs) keeps only the body's radius off, or a door
         # whose posts were both hit would close
         blocked = (seen_clearance < reach) | (self._clearance(sorted(self.bumps), lo, hi) < self.radius_m)
+        if self.trodden:
+            # the trodden way: where the centre has been, the body fits; only an echo in the cell itself blocks
+            # (a bump's place is a guess, and a margin is a guess about the body's room)
+            trodden = _mask(self.trodden, lo, hi)
+            blocked &= ~trodden | (seen_clearance < self.cell_m)
         blocked[goal_cell[0] - lo[0], goal_cell[1] - lo[1]] = False
         band = weighing.soft_margin_m
         weight = 1.0 + weighing.soft_weight * np.clip((reach + band - seen_clearance) / band, 0.0, 1.0)
