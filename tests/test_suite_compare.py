@@ -41,6 +41,16 @@ def test_job_metrics_follow_the_suite_tables_rules():
     assert m[("w", 0)]["good"] == 1.0 and m[("w", 0)]["worse"] == 0.0
     assert m[("w", 1)]["good"] == 0.0 and m[("w", 1)]["collisions"] == 1.0
     assert m[("w", 2)]["reached"] == 4.0 and m[("w", 2)]["good"] == 0.0  # a miss in its last 3 trials
+    assert m[("w", 0)]["steps"] == 200.0
+
+
+def test_a_relapse_is_a_route_lost_after_a_good_trial():
+    """Not reached or over 1.5x after a trial within the good bar; a slow start is not one."""
+    m = job_metrics(_job("w", 0, [3.0, 1.6, 1.1, 2.0, 9.5, 1.05, 1.4])  # trials 4 and 5 lost the route
+                    + _job("w", 1, [1.1, 1.05, 1.4], [0, 1, 0])  # trial 1 was good: 1.4 is no relapse
+                    + _job("w", 2, [1.1, 2.0], [1, 0])  # trial 1 collided: it had no route yet
+                    + _job("w", 3, GOOD))
+    assert [m[("w", s)]["relapses"] for s in range(4)] == [2.0, 0.0, 0.0, 0.0]
 
 
 def test_a_run_better_on_every_job_is_a_clear_difference_and_one_on_two_jobs_is_not():

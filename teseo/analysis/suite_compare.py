@@ -6,7 +6,8 @@ metric's difference is judged on the pairs (``teseo compare A B``, docs/running.
 * **good seeds** (the suite table's rule, :func:`teseo.analysis.suite_tables.world_summary`): a paired yes/no,
   so McNemar's exact test: of the jobs good in one run only, how many are B's, and the two-sided binomial
   p-value of that split under "no difference";
-* **reached trials, collisions, last-3 median (× oracle), jobs worse than their trial 1**: B − A with a 90%
+* **reached trials, collisions, jobs worse than their trial 1, relapses (trials that lost a route the job
+  had: :func:`teseo.analysis.suite_tables.relapses`), steps, last-3 median (× oracle)**: B − A with a 90%
   interval from a bootstrap over the jobs, stratified by world (each world's seeds resampled with
   replacement, the same pairs in A and B; worlds run on one seed only are resampled together).
 
@@ -26,12 +27,13 @@ from teseo.analysis.suite_tables import world_summary
 
 #: the per-job numbers compared, in the order they are printed (name, what it counts)
 METRICS = (("good", "good seeds"), ("reached", "reached trials"), ("collisions", "collisions"),
-           ("worse", "jobs worse than trial 1"), ("last_median", "last-3 median (x oracle)"))
+           ("worse", "jobs worse than trial 1"), ("relapses", "relapses (a route lost)"), ("steps", "steps"),
+           ("last_median", "last-3 median (x oracle)"))
 
 
 def job_metrics(rows: Iterable[dict]) -> dict[tuple[str, int], dict[str, float]]:
     """Per (world, seed): good (0/1), reached trials, collisions, worse (0/1: its last trials' median above
-    its trial 1) and its last trials' median ratio, by the suite table's rules."""
+    its trial 1), relapses, steps and its last trials' median ratio, by the suite table's rules."""
     by_job: dict[tuple[str, int], list[dict]] = {}
     for row in rows:
         by_job.setdefault((row["world"], int(row["seed"])), []).append(row)
@@ -40,6 +42,7 @@ def job_metrics(rows: Iterable[dict]) -> dict[tuple[str, int], dict[str, float]]
         s = world_summary(job_rows)
         out[job] = {"good": float(s["good_seeds"]), "reached": float(s["reached_trials"]),
                     "collisions": float(s["collisions"]), "worse": float(bool(s["worse_seeds"])),
+                    "relapses": float(s["relapses"]), "steps": float(s["steps"]),
                     "last_median": float(s["last_median"])}
     return out
 

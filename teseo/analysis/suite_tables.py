@@ -18,11 +18,28 @@ SUMMARY_FILE = "summary.json"
 CAUSES = ("false_arrival", "phantom_goal", "step_limit", "aborted")
 LAST = 3  # the table's "last trials": the issue's acceptance window
 GOOD_RATIO = 1.15  # a good seed's bar on each of its last trials (× oracle)
+#: a relapse: a trial not reached or over this (× oracle) after a trial of the same seed within the good bar
+RELAPSE_RATIO = 1.5
 
 
 # -- the per-world summary (pure) --------------------------------------------------------------------------
 def _ratio(row: dict) -> float:
     return row["path_length_m"] / row["oracle_length_m"]
+
+
+def _good_trial(row: dict, good_ratio: float) -> bool:
+    return bool(row["reached"]) and _ratio(row) <= good_ratio and row["collisions"] == 0
+
+
+def relapses(trials: Sequence[dict], good_ratio: float = GOOD_RATIO, lost_ratio: float = RELAPSE_RATIO) -> int:
+    """One seed's trials, in order: how many are not reached or over ``lost_ratio`` × oracle after an earlier
+    trial within the good bar. The robot had a route and lost it, which the last trials' median hides
+    when it happens before them."""
+    count, had_route = 0, False
+    for row in trials:
+        count += had_route and (not row["reached"] or _ratio(row) > lost_ratio)
+        had_route = had_route or _good_trial(row, good_ratio)
+    return count
 
 
 def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GOOD_RATIO) -> dict:
@@ -33,8 +50,9 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
     against it). ``trial1_median``: the median over seeds of trial 1's ratio; ``last_median``: the median over
     seeds of each seed's median ratio over its ``last`` trials; ``good_seeds``: seeds whose each of their last
     trials is reached, <= ``good_ratio`` × oracle and collision-free; ``worse_seeds``: the seeds whose median
-    over their ``last`` trials is above their trial 1 (issue 23's "never worse"); ``reflex_share``: the median over seeds
-    of reflex steps / steps in their last trials. A seed with fewer trials than ``last`` uses those it has."""
+    over their ``last`` trials is above their trial 1 (issue 23's "never worse"); ``relapses``: the trials that
+    lost a route a seed had (:func:`relapses`); ``reflex_share``: the median over seeds of reflex steps / steps
+    in their last trials. A seed with fewer trials than ``last`` uses those it has."""
     by_seed: dict[int, list[dict]] = {}
     for row in rows:
         by_seed.setdefault(row["seed"], []).append(row)
@@ -43,8 +61,7 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
     trials = {s: sorted(rs, key=lambda r: r["trial"]) for s, rs in sorted(by_seed.items())}
     every = [r for rs in trials.values() for r in rs]
     tails = {s: rs[-last:] for s, rs in trials.items()}
-    good = [s for s, tail in tails.items()
-            if all(r["reached"] and _ratio(r) <= good_ratio and r["collisions"] == 0 for r in tail)]
+    good = [s for s, tail in tails.items() if all(_good_trial(r, good_ratio) for r in tail)]
     first_last = {s: (_ratio(rs[0]), statistics.median(_ratio(r) for r in tails[s])) for s, rs in trials.items()}
     shares = [sum(r["reflex_steps"] for r in tail) / max(1, sum(r["steps"] for r in tail)) for tail in tails.values()]
     return {
@@ -58,6 +75,8 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
         "good_seed_list": good,
         "worse_seeds": [{"seed": seed, "trial1": first, "last": last} for seed, (first, last) in first_last.items()
                         if last > first],
+        "relapses": sum(relapses(rs, good_ratio) for rs in trials.values()),
+        "steps": sum(r["steps"] for r in every),
         "collisions": sum(r["collisions"] for r in every),
         "last_collisions": sum(r["collisions"] for tail in tails.values() for r in tail),
         "reflex_share": statistics.median(shares),
