@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
                        description="Redraw map.png, learning_curve.png, map_phases.png (scenarios) and "
                                    "policy_field.png (from the run's checkpoint) in a run folder; in a folder of "
                                    "teseo suite, draw figures/<world>.png: the learning curve over seeds (median, "
-                                   "25-75%%) beside the map with the median seed's last trial.")
+                                   "25-75%) beside the map with the median seed's last trial.")
     p.add_argument("run_dir", metavar="DIR", help="a folder written by teseo run or teseo suite")
     p.add_argument("--no-policy", action="store_true", help="skip the policy field (a run folder)")
     p.add_argument("--no-trajectories", action="store_true",
