@@ -159,6 +159,14 @@ def test_an_echo_on_the_trodden_way_still_blocks_it():
     assert way > 2 * math.hypot(1.5, 4.0)  # round the wall's ends, not along the trodden line through it
 
 
+def test_a_position_fix_that_jumps_treads_no_line_between():
+    m = TrialMap(trodden_way=True)
+    m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))
+    m.see((2.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # 8 steps away at once: a fix
+    assert m.cell(0.0, 0.0) in m.trodden and m.cell(2.0, 0.0) in m.trodden
+    assert m.cell(1.0, 0.0) not in m.trodden
+
+
 def test_the_map_round_trips_through_a_checkpoint():
     m = TrialMap(trodden_way=True)
     m.see((0.0, 0.0), BEARINGS, np.full(16, NONE), np.full(16, NONE))  # cells seen free
