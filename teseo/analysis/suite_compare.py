@@ -168,7 +168,8 @@ def worlds_of(rows: Iterable[dict]) -> list[str]:
 
 
 def report(overall: Comparison, per_world: dict[str, Comparison]) -> str:
-    """The comparison as text: one line per metric over all jobs, then good seeds and collisions per world."""
+    """The comparison as text: one line per metric over all jobs, then good seeds, collisions and relapses per
+    world."""
     labels = dict(METRICS)
     lines = [f"{overall.jobs} jobs in both runs"
              + (f" ({overall.only_a} only in A, {overall.only_b} only in B: left out)"
@@ -181,9 +182,11 @@ def report(overall: Comparison, per_world: dict[str, Comparison]) -> str:
     lines.append(f"good in one run only: A {overall.good_a_only}, B {overall.good_b_only}; "
                  f"McNemar exact p = {overall.mcnemar_p:.2f}")
     lines.append("")
-    lines.append(f"{'world':18s} {'jobs':>4s} {'good A':>6s} {'good B':>6s} {'coll. A':>7s} {'coll. B':>7s}")
+    lines.append(f"{'world':18s} {'jobs':>4s} {'good A':>6s} {'good B':>6s} {'coll. A':>7s} {'coll. B':>7s} "
+                 f"{'relapses A':>10s} {'relapses B':>10s}")
     for world, c in per_world.items():
         by = {x.metric: x for x in c.differences}
         lines.append(f"{world:18s} {c.jobs:4d} {by['good'].a:6.0f} {by['good'].b:6.0f} "
-                     f"{by['collisions'].a:7.0f} {by['collisions'].b:7.0f}")
+                     f"{by['collisions'].a:7.0f} {by['collisions'].b:7.0f} "
+                     f"{by['relapses'].a:10.0f} {by['relapses'].b:10.0f}")
     return "\n".join(lines)
