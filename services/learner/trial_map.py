@@ -146,9 +146,10 @@ class TrialMap:
         """The centre went from the last step's position to ``xy``: every cell on the segment is trodden. A
         jump longer than two steps is a position fix (a localiser's), not a move: only ``xy`` is trodden."""
         a = xy if self._last_xy is None else self._last_xy
-        if math.hypot(xy[0] - a[0], xy[1] - a[1]) > 2.0 * NOMAD.step_m:
-            a = xy
-        n = max(1, math.ceil(2.0 * math.hypot(xy[0] - a[0], xy[1] - a[1]) / self.cell_m))
+        length = math.hypot(xy[0] - a[0], xy[1] - a[1])
+        if length > 2.0 * NOMAD.step_m:
+            a, length = xy, 0.0
+        n = max(1, math.ceil(2.0 * length / self.cell_m))
         for t in np.linspace(0.0, 1.0, n + 1):
             cell = self.cell(a[0] + t * (xy[0] - a[0]), a[1] + t * (xy[1] - a[1]))
             if cell not in self.trodden:

@@ -17,7 +17,7 @@ def add_parser(sub) -> None:
         "compare", help="two teseo suite runs job by job: B - A per metric, with a bootstrap interval",
         description="Pairs the jobs (world x seed) two `teseo suite` runs share and prints, per metric, A, B, "
                     "B - A and a 90% interval from a bootstrap over the jobs stratified by world; for good "
-                    "seeds also McNemar's exact test. Then good seeds and collisions per world.")
+                    "seeds also McNemar's exact test. Then good seeds, collisions and relapses per world.")
     p.add_argument("a", metavar="A", help="the first suite folder (or its suite.jsonl)")
     p.add_argument("b", metavar="B", help="the second suite folder (or its suite.jsonl)")
     p.add_argument("--world", action="append", default=None, metavar="W", help="only this world (repeatable)")
