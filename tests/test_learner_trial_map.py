@@ -109,6 +109,23 @@ def test_an_unseen_cell_costs_more_on_a_way_that_weighs_it():
     assert m.cost_to_go(north, here, (0.0, 0.0), tempered)[0] == pytest.approx(4.0, abs=0.1)  # never seen: 2x
 
 
+def test_the_follower_squeezes_through_a_gap_that_the_maps_margin_closes():
+    """Two walls whose echo cells are 0.7 m apart (centre to centre): the body (0.45 m) fits, not with the
+    map's 0.12 m on each side. The follower's way keeps only map_follow_margin_m (0.06 m) and goes through;
+    the guard's keeps the whole margin and goes round (ReflexConfig.map_follow_margin_m)."""
+    m = TrialMap()
+    for k in [*range(-80, -3), *range(3, 80)]:  # cell centres y <= -0.35 and y >= 0.35, at x = 1.55
+        m.ir[(15, k)] = 1
+    m._changed = True
+    here, goal = np.array([[0.0, 0.0]]), (3.0, 0.0)
+    around = 2 * math.hypot(1.5, 8.0)  # round a wall's end, 8 m off
+    assert m.weighing.margin_m == pytest.approx(0.06)
+    [squeezed] = m.cost_to_go(goal, here, (0.0, 0.0))  # the follower's weighing
+    [kept_off] = m.cost_to_go(goal, here, (0.0, 0.0), Weighing(4.0, 0.15))  # the map's margin
+    assert 3.0 < squeezed < around - 5.0  # through the gap, dearer than its length (the soft band)
+    assert kept_off > around
+
+
 def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known_dead_end():
     m = TrialMap()
     _wall(m, 1.5, np.arange(-3.0, 1.5, 0.1))  # a wall across the straight line, open above y = 1.5

@@ -120,6 +120,12 @@ class ReflexConfig:
     map_sonar_weight: NonNegative = 20.0
     #: how far beyond what it holds, the robot and the goal the map extends (m): free until seen
     map_pad_m: Positive = 1.5
+    #: [ours] the follower squeezes: while it leads (the robot is trapped), its way on the map and its safe
+    #: steps keep the body only this far (m) beyond its radius off the infrared echoes, not map_margin_m.
+    #: The margin is comfort; a gap the body fits with less may be the only way out (boxes 0.74 m apart,
+    #: which the map's 0.1 m cells can make look narrower than the 0.69 m its margin needs). Half the map's
+    #: margin, set once; training sets: notes/2026-12-25-follower-squeeze.md
+    map_follow_margin_m: NonNegative = 0.06
     #: [ours] the trodden way (trial_map.py): a cell the body's centre has crossed, in this trial or an
     #: earlier one, is blocked only by an infrared echo in it, not by a bump's or an echo's margin: one
     #: bump by a door post must not shut a door the robot has driven through. Training sets:

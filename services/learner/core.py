@@ -353,13 +353,15 @@ class Learner:
             allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
         return allowed
 
-    def _map_safe(self, x: np.ndarray, obs: Observation, allowed: np.ndarray | None = None) -> np.ndarray:
-        """The allowed directions along which the body, kept the map's margin off what is seen now, can take a
-        step (the map keeps it as far off what it holds)."""
+    def _map_safe(self, x: np.ndarray, obs: Observation, allowed: np.ndarray | None = None,
+                  margin_m: float | None = None) -> np.ndarray:
+        """The allowed directions along which the body, kept ``margin_m`` (default: the map's margin) off what
+        is seen now, can take a step (the map keeps it as far off what it holds)."""
         trial = self._trial
         assert trial.map is not None
         allowed = self._allowed(x, obs) if allowed is None else allowed
-        return allowed & (self._free(x, trial.remembered, margin_m=trial.map.margin_m) >= NOMAD.step_m)
+        margin_m = trial.map.margin_m if margin_m is None else margin_m
+        return allowed & (self._free(x, trial.remembered, margin_m=margin_m) >= NOMAD.step_m)
 
     def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
         """[ours] The echo memory (ReflexConfig.echo_memory_steps): the earlier steps' echoes seen from
@@ -406,7 +408,7 @@ class Learner:
         allowed = self._allowed(x, obs)
         if trial.map is not None:
             way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
-                          self._map_safe(x, obs, allowed))
+                          self._map_safe(x, obs, allowed, self.config.reflex.map_follow_margin_m))
             if way is not None:
                 return way
         return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg, obs.goal_distance_m,

@@ -64,12 +64,14 @@ _DEFAULT = ReflexConfig()
 class Weighing:
     """How a way on the map is weighed, beyond its length: up to 1 + ``soft_weight`` within ``soft_margin_m``
     beyond the clearance from the infrared echoes, ``sonar_weight`` more near a sonar echo, ``unseen_weight``
-    more on a cell no ray has crossed."""
+    more on a cell no ray has crossed. The clearance is the body's radius plus ``margin_m`` (None: the map's
+    ``margin_m``)."""
 
     soft_weight: float
     soft_margin_m: float
     sonar_weight: float = 0.0
     unseen_weight: float = 0.0
+    margin_m: float | None = None
 
     @classmethod
     def for_guard(cls, config: ReflexConfig) -> Weighing:
@@ -90,6 +92,7 @@ class TrialMap:
     soft_weight: float = _DEFAULT.map_soft_weight
     sonar_weight: float = _DEFAULT.map_sonar_weight
     pad_m: float = _DEFAULT.map_pad_m
+    follow_margin_m: float = _DEFAULT.map_follow_margin_m
     radius_m: float = NOMAD.radius_m
     ir: dict[tuple[int, int], int] = field(default_factory=dict)  # infrared hits minus passes, per cell
     sonar: dict[tuple[int, int], int] = field(default_factory=dict)  # the same for the sonar
@@ -108,7 +111,7 @@ class TrialMap:
         return cls(cell_m=config.map_cell_m, ir_seen_m=ir_seen_m, sonar_seen_m=config.map_sonar_seen_m,
                    margin_m=config.map_margin_m, soft_margin_m=config.map_soft_margin_m,
                    soft_weight=config.map_soft_weight, sonar_weight=config.map_sonar_weight, pad_m=config.map_pad_m,
-                   trodden_way=config.map_trodden_way)
+                   trodden_way=config.map_trodden_way, follow_margin_m=config.map_follow_margin_m)
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         return math.floor(x / self.cell_m), math.floor(y / self.cell_m)
@@ -226,8 +229,9 @@ class TrialMap:
 
     @property
     def weighing(self) -> Weighing:
-        """The follower's: the map's soft band and sonar weight, the unseen as cheap as the seen."""
-        return Weighing(self.soft_weight, self.soft_margin_m, self.sonar_weight)
+        """The follower's: the map's soft band and sonar weight, the unseen as cheap as the seen, and the
+        follower's squeeze (ReflexConfig.map_follow_margin_m)."""
+        return Weighing(self.soft_weight, self.soft_margin_m, self.sonar_weight, margin_m=self.follow_margin_m)
 
     def cost_to_go(self, goal: tuple[float, float], points: np.ndarray, robot: tuple[float, float],
                    weighing: Weighing | None = None) -> np.ndarray:
@@ -277,7 +281,7 @@ class TrialMap:
         origin = (int(lo[0]), int(lo[1]))
         # the fields of another weighing are kept if they cover the same box
         fields = {k: f for k, f in kept[1].items() if kept[0] == origin and f.shape == tuple(hi - lo)}
-        reach = self.radius_m + self.margin_m
+        reach = self.radius_m + (self.margin_m if weighing.margin_m is None else weighing.margin_m)
         seen_clearance = self._clearance(seen, lo, hi)
         # a bump (a door post, which stands inside a door's jambs) keeps only the body's radius off, or a door
         # whose posts were both hit would close
