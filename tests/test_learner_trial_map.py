@@ -124,6 +124,8 @@ def test_the_follower_squeezes_through_a_gap_that_the_maps_margin_closes():
     [kept_off] = m.cost_to_go(goal, here, (0.0, 0.0), Weighing(4.0, 0.15))  # the map's margin
     assert 3.0 < squeezed < around - 5.0  # through the gap, dearer than its length (the soft band)
     assert kept_off > around
+    unsqueezed = LearnerConfig().with_overrides({"reflex.map_follow_margin_m": 0.12}).reflex
+    assert TrialMap.from_config(unsqueezed, ir_seen_m=m.ir_seen_m).weighing.margin_m == pytest.approx(0.12)
 
 
 def test_the_map_guard_lets_a_step_along_the_way_pass_and_turns_one_into_a_known_dead_end():

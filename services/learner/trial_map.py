@@ -34,9 +34,9 @@ map is kept from trial to trial: ReflexConfig.map_across_trials, :meth:`TrialMap
 body's centre ``radius_m + margin_m`` from every infrared echo (``radius_m + follow_margin_m`` on the
 follower's way: a trapped robot squeezes; ``radius_m`` from a bump), with each cell's length weighed up
 within ``soft_margin_m`` of one (the way through a door runs down its middle), on a 16-connected grid,
-interpolated between cell centres. Two users: :func:`descend`, the boundary
-follower's step, and :func:`guard`, the map guard, which replaces any step that leads away from the
-map's way by more than a slack. The constants are ReflexConfig's ``map_*``
+interpolated between cell centres. Two users: :func:`descend`, the boundary follower's step, and
+:func:`guard`, the map guard, which replaces any step that leads away from the map's way by more than a
+slack. The constants are ReflexConfig's ``map_*``
 (docs/notes/2026-12-21-trial-map.md, docs/notes/2026-12-24-map-guard.md). Pure: numpy and scipy, no clock.
 """
 
