@@ -73,6 +73,7 @@ def test_a_scripted_trial_acts_learns_and_checkpoints(learner):
     first = actions[0]
     assert (first.header.trial, first.header.step, first.source) == (1, 0, "reflex")
     assert first.direction_deg == pytest.approx(0.0)  # everything free: the reflex heads for the goal
+    assert wait_until(lambda: len(events) == 1)  # published just after the action: it may arrive later
     assert events[0].unexperienced and events[0].modules == 1
 
     # step 1 waits for both its situation and the reinforcement of step 0, in either order
