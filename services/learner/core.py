@@ -408,7 +408,7 @@ class Learner:
         allowed = self._allowed(x, obs)
         if trial.map is not None:
             way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
-                          self._map_safe(x, obs, allowed, self.config.reflex.map_follow_margin_m))
+                          self._map_safe(x, obs, allowed, trial.map.follow_margin_m))
             if way is not None:
                 return way
         return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg, obs.goal_distance_m,
