@@ -198,6 +198,12 @@ class Learner:
         return self._trial.map
 
     @property
+    def follower_leads(self) -> bool:
+        """[ours] Whether the boundary follower chose this trial's next reflex direction (boundary.py): for
+        diagnosis (bench/step_trace.py)."""
+        return self._trial.follow is not None
+
+    @property
     def learning(self) -> bool:
         return self.mode == "learn"
 
