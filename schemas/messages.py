@@ -123,6 +123,8 @@ class GroundTruth(StrictModel):
     pose: Pose2D
     path_m: NonNegative  # true distance covered by this step, retractions included
     collision: bool
+    #: the obstacles the body touched when a contact stopped it (World.obstacles() names, "posts[0]")
+    hit: list[str] = Field(default_factory=list)
 
 
 class Situation(StrictModel):

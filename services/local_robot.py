@@ -146,7 +146,7 @@ class LocalRobot:
         outcome = body.finish()
         report = report_message(outcome, self._header(t, n))
         self.safety.on_step_report(report)
-        truth = truth_message(outcome.truth, self._header(t, n + 1), outcome.path_m, outcome.collision)
+        truth = truth_message(outcome.truth, self._header(t, n + 1), outcome.path_m, outcome.collision, outcome.hit)
         self.step_index = n + 1
         self.situation = self._settle(body.scan())
         outs = self.evaluator.on_step_report(report) + self.evaluator.on_situation(self.situation)
@@ -188,6 +188,7 @@ def run_learning_trial(robot: LocalRobot, learner: Learner, trial: int, max_step
     track = robot.belief_track(control, truth)
     learner.start_trial("learn")
     feedback, n, path, collisions, reflex = None, 0, 0.0, 0, 0
+    visible = 0  # collisions with an obstacle a ranger sees (the rest: what no ranger can see)
     while True:
         act = n < max_steps and not (feedback is not None and feedback.goal_reached)
         observation = Observation.from_situation(situation)
@@ -202,6 +203,7 @@ def run_learning_trial(robot: LocalRobot, learner: Learner, trial: int, max_step
             on_step(decision, step)
         path += step.truth.path_m
         collisions += step.report.collision
+        visible += step.report.collision and any(robot.world.seen_by_a_ranger(name) for name in step.truth.hit)
         track.add_step(step)
         situation, feedback, n = step.situation, Feedback.from_reinforcement(step.reinforcement), n + 1
     learner.end_trial()
@@ -209,7 +211,7 @@ def run_learning_trial(robot: LocalRobot, learner: Learner, trial: int, max_step
     ended: EndReason = "goal" if believed else "step_limit"
     robot.end_trial(ended)
     return {**track.judge(believed_reached=believed, ended=ended), "steps": n, "path_length_m": path,
-            "collisions": collisions, "reflex_steps": reflex}
+            "collisions": collisions, "visible_collisions": visible, "reflex_steps": reflex}
 
 
 #: run_controller's step limit when none is given: oracle.step_limit's floor (teseo suite scales it per world)

@@ -10,6 +10,7 @@ import pytest
 from services.learner.core import Learner
 from services.local_robot import LocalRobot, run_learning_trial
 from services.robot import wrap_deg
+from services.simulator.world import parse_world
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +27,7 @@ def test_a_free_step_toward_the_goal_moves_10_inches_and_costs_a_little(robot):
     result = robot.step(0.0)
     assert result.situation.header.step == 1
     assert result.truth.path_m == pytest.approx(0.254, abs=1e-6)
-    assert not result.report.collision and not result.emergency_stop
+    assert not result.report.collision and not result.emergency_stop and result.truth.hit == []
     assert -0.5 < result.reinforcement.z < 0.0
     assert result.reinforcement.header.step == 0
     assert result.situation.goal_distance_m < situation.goal_distance_m - 0.2
@@ -77,3 +78,24 @@ def test_a_learner_copied_before_a_trial_retraces_it_under_a_new_trial_number_an
         assert learner.net.n_modules > 0  # the trial grew the network: the copy had to grow it the same way
     finally:
         robot.close()
+
+
+def test_a_trial_counts_its_collisions_with_what_a_ranger_sees_apart_from_the_invisible_posts():
+    """Issue 23: "no collision with what the sensors can see". An invisible post on the straight line to the
+    goal is hit, and counted as a collision but not as a visible one; a wall, a box and a visible post are
+    seen by a ranger, the invisible post by none (World.seen_by_a_ranger)."""
+    world = parse_world({"name": "post_ahead", "start": {"x": 0.0, "y": 0.0}, "goal": {"x": 3.0, "y": 0.0},
+                         "walls": [{"a": [-1.0, -1.5], "b": [4.0, -1.5], "thickness": 0.1}],
+                         "boxes": [{"center": [1.5, 1.2], "size": [0.3, 0.3]}],
+                         "posts": [{"center": [1.0, 0.0], "radius": 0.035, "sonar_visible": False, "ir_visible": False},
+                                   {"center": [2.5, -1.0], "radius": 0.05}]})
+    assert [world.seen_by_a_ranger(n) for n in ("walls[0]", "boxes[0]", "posts[1]", "posts[0]")] == [
+        True, True, True, False]
+    with pytest.raises(KeyError, match="posts\\[7\\]"):
+        world.seen_by_a_ranger("posts[7]")
+    robot = LocalRobot(world, seed=1)
+    try:
+        row = run_learning_trial(robot, Learner(rng=np.random.default_rng(1)), 1, 40, seed=1)
+    finally:
+        robot.close()
+    assert row["collisions"] >= 1 and row["visible_collisions"] == 0

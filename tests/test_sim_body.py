@@ -81,7 +81,7 @@ def test_a_collision_stops_the_translation_at_the_contact_and_presses_the_bumper
     assert outcome.path_m == pytest.approx(2.0 - R - 1.6)
     assert len(subs) == 6  # 0.175 m = 5.5 sub-steps: the motion ended at the contact, in the 6th
     assert np.flatnonzero(subs[-1].bumpers).tolist() == [0] == np.flatnonzero(settled.bumpers).tolist()
-    assert body.touching() == ["walls[0]"]
+    assert body.touching() == ["walls[0]"] and outcome.hit == ("walls[0]",)  # the truth says what was hit
     assert body.scene.closest_gap(*body.true_pose[:2]) == pytest.approx(0.0, abs=2e-3)  # pybullet agrees
     assert outcome.clearance_m == pytest.approx(0.0, abs=1e-9)  # the infrared touching the wall
 
@@ -102,8 +102,10 @@ def test_a_post_invisible_to_every_ranger_is_still_felt_by_the_bumpers():
     body.reset((20.0, 0.0), (0.5, 0.0, 0.0))
     readings = [body.step(0.0)[0] for _ in range(2)]
     assert readings[-1].collision and body.touching() == ["posts[0]"]
+    assert readings[-1].hit == ("posts[0]",)
     assert body.true_pose[0] == pytest.approx(1.0 - 0.035 - R, abs=1e-12)
     assert body.scan().bumpers[0]
+    assert not body.world.seen_by_a_ranger("posts[0]")
 
 
 def test_stop_and_retract_backs_up_and_the_retraction_stops_at_a_wall_behind():

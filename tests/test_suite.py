@@ -161,6 +161,10 @@ def test_world_summary_of_hand_made_rows():
     assert s["oracle_length_m"] == 10.0
     # a bar of 1.10x: seed 0's 11.5 m fails it
     assert suite_tables.world_summary(rows, good_ratio=1.10)["good_seeds"] == 0
+    # rows without the count of collisions with what a ranger sees (older rows, a baseline's) have none
+    assert s["visible_collisions"] is None
+    counted = [{**r, "visible_collisions": r["collisions"]} for r in rows]
+    assert suite_tables.world_summary(counted)["visible_collisions"] == 1
 
 
 def test_a_seed_whose_last_trials_are_longer_than_its_first_is_listed_as_worse():

@@ -74,6 +74,9 @@ class StepOutcome:
     odom: Pose
     truth: Pose
     path_m: float  # true distance covered, forward plus retraction
+    #: the obstacles the body touched when a contact stopped the translation (World.obstacles() names,
+    #: "posts[0]"); empty without a collision. Ground truth: what the bumpers hit, which no reading names.
+    hit: tuple[str, ...] = ()
 
 
 #: A verdict callback for :meth:`Body.step`: given a sub-step reading, None to continue or retract_m to stop.
@@ -107,6 +110,7 @@ class Body:
         self._ir_max = NOMAD.ir_range_m[1]
         self.seed(seed)
         self._moving = self._collision = self._stopped = False
+        self._hit: tuple[str, ...] = ()
         self._k = self._n_sub = 0
         self._sub_len = self.config.substep_max_m
         self._scale = 1.0
@@ -271,6 +275,7 @@ class Body:
         self._k = 0
         self._true_fwd = self._odom_fwd = self._true_back = self._odom_back = 0.0
         self._collision = self._stopped = False
+        self._hit = ()
         self._clearance = math.inf
         t = math.radians(self.truth[2])
         self._u = np.array([math.cos(t), math.sin(t)])
@@ -306,6 +311,8 @@ class Body:
         self._true_fwd += move
         self._odom_fwd += move * self._scale
         if move < self._sub_len - 1e-12:
+            if not self._collision:
+                self._hit = tuple(self.touching())
             self._collision = True
         self._k += 1
         self._turn_turret()
@@ -341,7 +348,7 @@ class Body:
             stopped=self._stopped, retracted_m=float(self._odom_back), substeps=self._k,
             odom=(float(self.odom[0]), float(self.odom[1]), float(self.odom[2])),
             truth=(float(self.truth[0]), float(self.truth[1]), float(self.truth[2])),
-            path_m=float(self._true_fwd + self._true_back))
+            path_m=float(self._true_fwd + self._true_back), hit=self._hit)
 
     def step(self, heading_deg: float, distance_m: float = NOMAD.step_m,
              verdict: Verdict | None = None) -> tuple[StepOutcome, list[Reading], Reading]:

@@ -95,8 +95,8 @@ class SimulatorNode(Node):
     def _scan(self, trial: int, step: int, reading: Reading, phase: str) -> Scan:
         return scan_message(reading, self.header(trial, step), phase)
 
-    def _truth(self, trial: int, step: int, path_m: float, collision: bool) -> GroundTruth:
-        return truth_message(self.body.true_pose, self.header(trial, step), path_m, collision)
+    def _truth(self, trial: int, step: int, path_m: float, collision: bool, hit: tuple[str, ...] = ()) -> GroundTruth:
+        return truth_message(self.body.true_pose, self.header(trial, step), path_m, collision, hit)
 
     # -- queries --------------------------------------------------------------------------------
     def _on_reset(self, req: ResetRequest) -> ResetReply:
@@ -192,7 +192,7 @@ class SimulatorNode(Node):
         self.expected_step = n + 1
         self._moving = False  # the settled scan below starts the next step: its command must be accepted
         self.publish(T.STEP, report_message(outcome, self.header(t, n)))
-        self.bus.put(T.TRUTH, self._truth(t, n + 1, outcome.path_m, outcome.collision))
+        self.bus.put(T.TRUTH, self._truth(t, n + 1, outcome.path_m, outcome.collision, outcome.hit))
         self._publish_beacon(t, n + 1)
         self.publish(T.SCAN, self._scan(t, n + 1, settled, "settled"))
 

@@ -6,6 +6,8 @@ robot (``services.local_robot``), so that both runs publish the very same values
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from schemas import BeaconReading, GroundTruth, Header, Pose2D, Scan, StepReport
 from services.robot import wrap_deg
 from services.simulator.beacon import Sighting
@@ -16,9 +18,10 @@ def pose_message(pose: Pose) -> Pose2D:
     return Pose2D(x=float(pose[0]), y=float(pose[1]), theta_deg=float(wrap_deg(pose[2])))
 
 
-def truth_message(pose: Pose, header: Header, path_m: float = 0.0, collision: bool = False) -> GroundTruth:
-    """Where the body really is (the runner's and the benchmarks' view, never the robot's)."""
-    return GroundTruth(header=header, pose=pose_message(pose), path_m=path_m, collision=collision)
+def truth_message(pose: Pose, header: Header, path_m: float = 0.0, collision: bool = False,
+                  hit: Sequence[str] = ()) -> GroundTruth:
+    """Where the body really is, and what it hit (the runner's and the benchmarks' view, never the robot's)."""
+    return GroundTruth(header=header, pose=pose_message(pose), path_m=path_m, collision=collision, hit=list(hit))
 
 
 def beacon_message(seen: Sighting, header: Header) -> BeaconReading:

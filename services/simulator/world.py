@@ -104,6 +104,14 @@ class World(_Model):
                 + [(f"posts[{i}]", p) for i, p in enumerate(self.posts)]
                 + [(f"boxes[{i}]", b) for i, b in enumerate(self.boxes)])
 
+    def seen_by_a_ranger(self, name: str) -> bool:
+        """Whether the infrared or the sonar sees the obstacle called ``name`` (``posts[0]``; a wall always, a
+        door-frame post often not): issue 23's "no collision with what the sensors can see"."""
+        obstacle = dict(self.obstacles()).get(name)
+        if obstacle is None:
+            raise KeyError(f"{self.name} has no obstacle {name!r}")
+        return obstacle.ir_visible or obstacle.sonar_visible
+
 
 class WorldError(ValueError):
     """An invalid world: ``field`` is the path of the offending field (``walls[3].thickness``)."""

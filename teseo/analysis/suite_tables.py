@@ -51,7 +51,8 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
     seeds of each seed's median ratio over its ``last`` trials; ``good_seeds``: seeds whose each of their last
     trials is reached, <= ``good_ratio`` × oracle and collision-free; ``worse_seeds``: the seeds whose median
     over their ``last`` trials is above their trial 1 (issue 23's "never worse"); ``relapses``: the trials that
-    lost a route a seed had (:func:`relapses`); ``reflex_share``: the median over seeds of reflex steps / steps
+    lost a route a seed had (:func:`relapses`); ``visible_collisions``: the collisions with an obstacle a ranger
+    sees (issue 23: none; the rest are door posts no ranger sees); ``reflex_share``: the median over seeds of reflex steps / steps
     in their last trials. A seed with fewer trials than ``last`` uses those it has."""
     by_seed: dict[int, list[dict]] = {}
     for row in rows:
@@ -78,6 +79,9 @@ def world_summary(rows: Iterable[dict], last: int = LAST, good_ratio: float = GO
         "relapses": sum(relapses(rs, good_ratio) for rs in trials.values()),
         "steps": sum(r["steps"] for r in every),
         "collisions": sum(r["collisions"] for r in every),
+        # of them, with an obstacle a ranger sees (None: rows from before the count, or a baseline's)
+        "visible_collisions": (sum(r["visible_collisions"] for r in every)
+                               if all("visible_collisions" in r for r in every) else None),
         "last_collisions": sum(r["collisions"] for tail in tails.values() for r in tail),
         "reflex_share": statistics.median(shares),
         "oracle_length_m": every[0]["oracle_length_m"],

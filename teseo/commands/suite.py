@@ -122,6 +122,10 @@ def _run(args: argparse.Namespace, plan: Plan, out: SuiteDir, kept: dict, client
     jobs = sum(len(s["worse_seeds"]) for s in per_world.values())
     print(f"worse than trial 1 over the last {suite_tables.LAST} trials: {jobs} of "
           f"{sum(s['seeds'] for s in per_world.values())} jobs, in {len(worse)} worlds" + "".join(f"\n  {w}" for w in worse))
+    visible = [s["visible_collisions"] for s in per_world.values()]
+    if None not in visible:
+        print(f"collisions with an obstacle a ranger sees: {sum(visible)} of "
+              f"{sum(s['collisions'] for s in per_world.values())} (the rest: what no ranger can see)")
     print(f"rows: {out.rows_path}; summary: {out.summary_path}")
     return 0
 
