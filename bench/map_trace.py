@@ -32,9 +32,8 @@ import numpy as np
 
 from services.learner.core import Learner
 from services.learner.trial_map import Weighing
-from services.simulator.config import SimConfig
 from teseo.analysis.world_plot import draw_world
-from teseo.experiment.suite_runner import learner_config, parse_setting_arg, resolve_worlds, run_learner_seed
+from teseo.experiment.suite_runner import configs_from_settings, resolve_worlds, run_learner_seed
 
 
 def main() -> None:
@@ -56,9 +55,7 @@ def main() -> None:
         ap.error("--box takes X0,X1,Y0,Y1")
 
     world = resolve_worlds([args.world])[0][1]
-    settings = [parse_setting_arg(s) for s in args.set]
-    config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
-    sim = SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
+    config, sim = configs_from_settings(args.set)
     truth: list[tuple[float, float]] = [(world.start.x, world.start.y)]  # where each observation was taken
     believed: list = []  # each observation of the trial drawn
     reasons: list[str] = []

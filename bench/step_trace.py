@@ -27,8 +27,7 @@ import json
 import math
 
 from services.learner.core import Learner
-from services.simulator.config import SimConfig
-from teseo.experiment.suite_runner import learner_config, parse_setting_arg, resolve_worlds, run_learner_seed
+from teseo.experiment.suite_runner import configs_from_settings, resolve_worlds, run_learner_seed
 
 
 def _steps(text: str) -> tuple[int, int]:
@@ -57,9 +56,7 @@ def main() -> None:
         ap.error("--trial counts from 1")
 
     world = resolve_worlds([args.world])[0][1]
-    settings = [parse_setting_arg(s) for s in args.set]
-    config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
-    sim = SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
+    config, sim = configs_from_settings(args.set)
     learner: list[Learner] = []
     seen: list = []  # the trial's observations, each before its decision
     where = [(world.start.x, world.start.y)]  # the true position of each observation

@@ -217,6 +217,14 @@ def learner_config(controller: str, overrides: dict) -> LearnerConfig:
     return (LearnerConfig.paper() if controller == "paper" else LearnerConfig()).with_overrides(overrides)
 
 
+def configs_from_settings(texts: Sequence[str]) -> tuple[LearnerConfig, SimConfig]:
+    """The default learner's and the simulator's configuration with ``--set KEY=VALUE`` texts applied
+    (``sim.KEY=VALUE`` for the simulator), as ``teseo suite --set`` applies them: for the diagnosis scripts."""
+    settings = [parse_setting_arg(text) for text in texts]
+    config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
+    return config, SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
+
+
 def run_learner_seed(world: World | str, seed: int, trials: int, max_steps: int | None, noise_scale: float = 1.0,
                      config: LearnerConfig | None = None, sim: SimConfig | None = None,
                      on_step: Callable[..., None] | None = None, on_observe: Callable[..., None] | None = None,
