@@ -349,7 +349,7 @@ class Learner:
         if trial.map is None or not self.config.reflex.map_guard:
             return None
         return guard(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m, direction_deg,
-                     self._map_safe(x, obs), self.config.reflex.map_guard_m, self._guard_weighing)
+                     self._map_safe(x, obs, trial.map.margin_m), self.config.reflex.map_guard_m, self._guard_weighing)
 
     def _allowed(self, x: np.ndarray, obs: Observation) -> np.ndarray:
         """Directions neither a bump memory (:meth:`_unsafe`) nor the last step's collision rules out."""
@@ -359,14 +359,13 @@ class Learner:
             allowed[[(trial.collided_direction + k) % len(allowed) for k in (-1, 0, 1)]] = False
         return allowed
 
-    def _map_safe(self, x: np.ndarray, obs: Observation, allowed: np.ndarray | None = None,
-                  margin_m: float | None = None) -> np.ndarray:
-        """The allowed directions along which the body, kept ``margin_m`` (default: the map's margin) off what
-        is seen now, can take a step (the map keeps it as far off what it holds)."""
+    def _map_safe(self, x: np.ndarray, obs: Observation, margin_m: float,
+                  allowed: np.ndarray | None = None) -> np.ndarray:
+        """The allowed directions along which the body, kept ``margin_m`` off what is seen now, can take a step
+        (the map keeps it as far off what it holds: its margin, or the follower's squeeze)."""
         trial = self._trial
         assert trial.map is not None
         allowed = self._allowed(x, obs) if allowed is None else allowed
-        margin_m = trial.map.margin_m if margin_m is None else margin_m
         return allowed & (self._free(x, trial.remembered, margin_m=margin_m) >= NOMAD.step_m)
 
     def _remember_echoes(self, x: np.ndarray, obs: Observation) -> None:
@@ -414,7 +413,7 @@ class Learner:
         allowed = self._allowed(x, obs)
         if trial.map is not None:
             way = descend(trial.map, obs.odom[:2], obs.goal_bearing_deg, obs.goal_distance_m,
-                          self._map_safe(x, obs, allowed, trial.map.follow_margin_m))
+                          self._map_safe(x, obs, trial.map.follow_margin_m, allowed))
             if way is not None:
                 return way
         return boundary.direction(self._free(x, trial.remembered), allowed, obs.travel_deg, obs.goal_distance_m,

@@ -178,6 +178,19 @@ class Plan:
         return {world.name: i for i, (_, world) in enumerate(self.worlds)}
 
 
+def setting_overrides(texts: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``--set`` texts -> ``{"learner": {...}, "sim": {...}}`` (:func:`parse_setting_arg`); a SuiteError naming
+    the bad one."""
+    overrides: dict[str, dict[str, Any]] = {"learner": {}, "sim": {}}
+    for text in texts:
+        try:
+            target, key, value = parse_setting_arg(text)
+        except ValueError as exc:
+            raise SuiteError(f"--set {text}: {exc}") from None
+        overrides[target][key] = value
+    return overrides
+
+
 def plan(worlds: Sequence[str], seeds: str, trials: int, *, max_steps: int | None = None,
          controller: str = "teseo", noise_scale: float = 1.0, settings: Sequence[str] = ()) -> Plan:
     """The command line's values, checked -> a :class:`Plan`; a SuiteError (one line) for any bad one."""
@@ -193,13 +206,7 @@ def plan(worlds: Sequence[str], seeds: str, trials: int, *, max_steps: int | Non
         raise SuiteError(f"--max-steps {max_steps}: a trial needs at least one step")
     if not noise_scale >= 0 or noise_scale == float("inf"):
         raise SuiteError(f"--noise-scale {noise_scale}: a finite number >= 0")
-    overrides: dict[str, dict[str, Any]] = {"learner": {}, "sim": {}}
-    for text in settings:
-        try:
-            target, key, value = parse_setting_arg(text)
-        except ValueError as exc:
-            raise SuiteError(f"--set {text}: {exc}") from None
-        overrides[target][key] = value
+    overrides = setting_overrides(settings)
     if controller not in LEARNERS and any(overrides.values()):
         # run_controller builds its robot and controller with their defaults: a setting would be ignored
         raise SuiteError(f"--set applies to --controller teseo or paper only (the baseline {controller!r} runs with "
@@ -220,9 +227,8 @@ def learner_config(controller: str, overrides: dict) -> LearnerConfig:
 def configs_from_settings(texts: Sequence[str]) -> tuple[LearnerConfig, SimConfig]:
     """The default learner's and the simulator's configuration with ``--set KEY=VALUE`` texts applied
     (``sim.KEY=VALUE`` for the simulator), as ``teseo suite --set`` applies them: for the diagnosis scripts."""
-    settings = [parse_setting_arg(text) for text in texts]
-    config = learner_config("teseo", {key: value for target, key, value in settings if target == "learner"})
-    return config, SimConfig().with_overrides({key: value for target, key, value in settings if target == "sim"})
+    overrides = setting_overrides(texts)
+    return learner_config("teseo", overrides["learner"]), SimConfig().with_overrides(overrides["sim"])
 
 
 def run_learner_seed(world: World | str, seed: int, trials: int, max_steps: int | None, noise_scale: float = 1.0,
