@@ -287,6 +287,24 @@ def test_reflex_leaves_a_dead_end_by_its_most_open_side():
     assert choose_reflex(ranges, 0.0, R) == 7  # the most open, though 12 is the lesser turn
 
 
+def test_with_nothing_safe_the_reflex_takes_the_way_the_bare_body_can_travel_furthest():
+    ranges = np.full(16, 0.2)  # boxes all round, nearer than the widened body's margin: nothing is safe
+    ranges[4] = 4.0  # a long ray between two near echoes: the bare body meets them within a step
+    ranges[[10, 11, 12]] = 1.5  # a shorter, wider way out
+    bare = corridor_free(ranges, 0.0)
+    assert not (corridor_free(ranges, R.margin_m) >= R.lookahead_m).any()
+    assert bare[4] < 0.3 < bare[11]
+    assert choose_reflex(ranges, 0.0, R) == 11
+
+
+def test_the_goal_is_in_sight_for_the_body_widened_by_the_sight_margin():
+    ranges = np.full(16, 5.0)
+    ranges[[2, 14]] = 0.2  # a gap ahead that the bare body fits, by 0.075 m a side
+    assert corridor_free(ranges, 0.0)[0] > 2.0 > corridor_free(ranges, 0.14)[0]
+    assert choose_reflex(ranges, 0.0, dataclasses.replace(R, sight_margin_m=0.0), goal_distance_m=2.0) == 0
+    assert choose_reflex(ranges, 0.0, dataclasses.replace(R, sight_margin_m=0.14), goal_distance_m=2.0) != 0
+
+
 def test_bump_memory_forbids_the_heading_that_collided_only_near_where_it_did():
     bumps = [(1.0, 1.0, 90.0)]  # collided going north at (1, 1)
     near = bump_blocked(bumps, 1.1, 1.0, 0.0, R)

@@ -46,6 +46,11 @@ class ReflexConfig:
     #: training worlds gave 407 collisions against 345 and on the training suite 74 against 63
     #: (docs/notes/2026-12-21-follower-variants.md).
     squeeze_margin_m: NonNegative = 0.14
+    #: the goal is in sight when the body widened by this (m) can travel all the way to it: then the reflex
+    #: heads straight for it. The bare body: the rays are 22.5 deg apart and a box's corner between two of
+    #: them goes unseen, but with the squeeze margin (0.14) trapped first trials on the clutter training
+    #: worlds went from 1 to 3 in 100 (docs/notes/2026-12-25-reflex-fallback.md)
+    sight_margin_m: NonNegative = 0.0
     #: free travel (m) the widened body needs: two steps, so the reflexes turn before the emergency
     #: routine has to stop them.
     lookahead_m: NonNegative = 0.5

@@ -19,7 +19,8 @@ The rule [ours] (docs/learner.md, "The reflexes"):
   ``wide_turn_deg`` that are open for at least ``wide_open_m`` (a doorway beside the
   robot) compete too;
 * (ii): if none, the most open safe direction (a dead end is left by its open
-  side); if nothing is safe, the direction with the most free range.
+  side); if nothing is safe (the widened body already overlaps an echo), the direction
+  the bare body can travel furthest.
 
 "Nearest the goal" is measured with the goal's *unwrapped* angle from the
 direction of travel (``goal_turn``, the learner keeps it over the trial): once
@@ -128,8 +129,9 @@ def choose_reflex(ranges: np.ndarray, travel_deg: float, config: ReflexConfig,
     if blocked is not None:
         collided[[(blocked - 1) % N, blocked, (blocked + 1) % N]] = True
     allowed = ~collided if unsafe is None else ~collided & ~np.asarray(unsafe, dtype=bool)
-    if goal_distance_m is not None and allowed[0] and corridor_free(ranges, 0.0, remembered=remembered)[0] >= goal_distance_m:
-        return 0  # the goal in sight (the bare body fits): inertia would only make the robot pass it by
+    if (goal_distance_m is not None and allowed[0]
+            and corridor_free(ranges, config.sight_margin_m, remembered=remembered)[0] >= goal_distance_m):
+        return 0  # the goal in sight: inertia would only make the robot pass it by
     safe = allowed & (free >= config.lookahead_m)
     turn = angular_distance(_IDX, travel_deg)
     goal = goal_angles(travel_deg, goal_turn_deg)
@@ -151,8 +153,9 @@ def choose_reflex(ranges: np.ndarray, travel_deg: float, config: ReflexConfig,
         cand = np.flatnonzero(safe)
         openness = np.minimum(free[cand], config.open_cap_m)
         return int(cand[np.lexsort((goal[cand], turn[cand], -openness))[0]])
-    # nothing is safe: the most open direction, other than the one that collided
-    return int(np.argmax(np.where(collided, -1.0, np.asarray(ranges, dtype=float))))
+    # nothing is safe (the widened body already overlaps an echo): the direction the bare body can travel
+    # furthest, other than the one that collided; not the longest ray, which passes beside what the body meets
+    return int(np.argmax(np.where(collided, -1.0, corridor_free(ranges, 0.0, remembered=remembered))))
 
 
 def bump_blocked(bumps, x: float, y: float, goal_bearing_deg: float, config: ReflexConfig) -> np.ndarray:
