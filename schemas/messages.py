@@ -114,6 +114,10 @@ class StepReport(StrictModel):
     retracted_m: NonNegative
     substeps: Count
     odom: Pose2D
+    #: where on the body the bumpers felt the contact that stopped the motion: the pressed bumpers' mean
+    #: direction (deg) from the heading, counter-clockwise; None without a collision, or from a body that
+    #: does not say
+    contact_deg: Degrees | None = None
 
 
 class GroundTruth(StrictModel):
@@ -165,6 +169,7 @@ class Reinforcement(StrictModel):
     goal_reached: bool
     collision: bool
     goal_distance_m: NonNegative
+    contact_deg: Degrees | None = None  # the StepReport's: where on the body the bumpers felt the collision
 
 
 class TrialControl(StrictModel):

@@ -138,6 +138,12 @@ def test_report_then_situation_gives_the_reinforcement_of_the_step(core):
     assert r.z == pytest.approx(z(1.0)) and not r.goal_reached and r.goal_distance_m == 0.8 and not r.collision
 
 
+def test_the_reinforcement_passes_on_where_the_bumpers_felt_the_collision(core):
+    core.on_step_report(report(0.1, n=0, collision=True).model_copy(update={"contact_deg": 54.0}))
+    [r] = core.on_situation(situation(1))
+    assert r.collision and r.contact_deg == 54.0
+
+
 def test_situation_then_report_gives_the_same(core):
     assert core.on_situation(situation(1, dist=0.25)) == []
     [r] = core.on_step_report(report(0.3, n=0, collision=True))

@@ -228,3 +228,15 @@ def test_the_learner_keeps_its_map_from_trial_to_trial_and_in_its_checkpoint(acr
     again = Learner(cfg)
     again.load_state(state)
     assert again.trial_map is not None and again.trial_map.obstacles() == held.obstacles()
+
+
+@pytest.mark.parametrize("at_contact", [True, False])
+def test_a_bump_goes_on_the_map_where_the_bumpers_felt_it(at_contact):
+    cfg = LearnerConfig().with_overrides({"reflex.map_bump_at_contact": at_contact})
+    learner = Learner(cfg)
+    learner.observe(_wall_ahead_obs(3.0))
+    learner.observe(_wall_ahead_obs(3.0), Feedback(z=-3.0, collision=True, contact_deg=54.0))
+    m = learner.trial_map
+    reach = m.radius_m + m.cell_m / 2.0
+    side = math.radians(54.0 if at_contact else 0.0)  # the observation's heading and goal bearing are 0
+    assert m.bumps == {m.cell(reach * math.cos(side), reach * math.sin(side))}

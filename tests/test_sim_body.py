@@ -82,8 +82,10 @@ def test_a_collision_stops_the_translation_at_the_contact_and_presses_the_bumper
     assert len(subs) == 6  # 0.175 m = 5.5 sub-steps: the motion ended at the contact, in the 6th
     assert np.flatnonzero(subs[-1].bumpers).tolist() == [0] == np.flatnonzero(settled.bumpers).tolist()
     assert body.touching() == ["walls[0]"] and outcome.hit == ("walls[0]",)  # the truth says what was hit
+    assert outcome.contact_deg == pytest.approx(0.0, abs=1e-9)  # felt dead ahead
     assert body.scene.closest_gap(*body.true_pose[:2]) == pytest.approx(0.0, abs=2e-3)  # pybullet agrees
     assert outcome.clearance_m == pytest.approx(0.0, abs=1e-9)  # the infrared touching the wall
+    assert body.step(180.0)[0].contact_deg is None  # no contact, no direction
 
 
 @pytest.mark.parametrize(("heading", "bumper"), [(30.0, 18), (-30.0, 2), (60.0, 17)])
@@ -94,6 +96,7 @@ def test_the_bumper_facing_an_oblique_contact_fires(heading, bumper):
     assert outcome.collision
     # The contact is straight ahead in x, i.e. -heading relative to the base; bumper k is at 18 k.
     assert np.flatnonzero(settled.bumpers).tolist() == [bumper]
+    assert outcome.contact_deg == pytest.approx(wrap_deg(18.0 * bumper))  # the step says where it was felt
 
 
 def test_a_post_invisible_to_every_ranger_is_still_felt_by_the_bumpers():

@@ -185,4 +185,4 @@ class EvaluatorCore:
         z, components = reinforcement(report, self.config)
         return [Reinforcement(header=self.header(t, n), z=z, components=components,
                               goal_reached=sit.goal_distance_m <= self.arrival_m, collision=report.collision,
-                              goal_distance_m=sit.goal_distance_m)]
+                              goal_distance_m=sit.goal_distance_m, contact_deg=report.contact_deg)]

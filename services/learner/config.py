@@ -136,6 +136,9 @@ class ReflexConfig:
     #: bump by a door post must not shut a door the robot has driven through. Training sets:
     #: notes/2026-12-25-trodden-way.md
     map_trodden_way: bool = True
+    #: [ours] a bump goes on the map where the bumpers felt the contact (StepReport.contact_deg), not straight
+    #: ahead: door posts are met about 50 deg off the heading, so ahead puts the bump 0.2 m into the doorway
+    map_bump_at_contact: bool = True
     #: [ours] the map is kept from trial to trial (each trial's odometry starts in the same frame), each echo
     #: it holds weakened to one hit at a new trial (the first ray through takes back one that dead
     #: reckoning misplaced): what trial 1 found blocked, the next ones know (trial_map.py). False: a new map

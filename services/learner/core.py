@@ -70,10 +70,11 @@ class Feedback:
     z: float
     goal_reached: bool = False
     collision: bool = False
+    contact_deg: float | None = None  # where on the body the bumpers felt it, from the heading (StepReport)
 
     @classmethod
     def from_reinforcement(cls, r: Reinforcement) -> Feedback:
-        return cls(r.z, r.goal_reached, r.collision)
+        return cls(r.z, r.goal_reached, r.collision, r.contact_deg)
 
 
 @dataclass
@@ -306,7 +307,9 @@ class Learner:
         if feedback.collision and self.config.reflex.bump_memory_steps > 0:
             trial.bumps.append((*obs.odom, self.config.reflex.bump_memory_steps))
         if feedback.collision and trial.map is not None:
-            trial.map.bump(obs.odom[:2], obs.odom[2])
+            # [ours] the bump goes where the bumpers felt it (ReflexConfig.map_bump_at_contact), else ahead
+            at_contact = feedback.contact_deg is not None and self.config.reflex.map_bump_at_contact
+            trial.map.bump(obs.odom[:2], obs.odom[2] + (feedback.contact_deg if at_contact else 0.0))
         trial.follow = self._follow(x, obs) if act and not feedback.goal_reached else None
 
     def _takeover(self) -> DecisionReason | None:

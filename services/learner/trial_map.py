@@ -18,8 +18,9 @@ map is kept from trial to trial: ReflexConfig.map_across_trials, :meth:`TrialMap
   puts a phantom across a doorway (echoes.py says the same); a cost lets the robot go and look.
 * Each ray that passes a cell without an echo takes one of its hits back, and the body's own footprint
   clears the map, so a stray echo does not wall a door up for good.
-* **bumps**: where the front of the body was when a step collided: what the rangers cannot see (the
-  door posts). Rays pass through those, so only the body takes a bump back.
+* **bumps**: where the bumpers felt a step's collision (``StepReport.contact_deg``; straight ahead from a
+  body that does not say): what the rangers cannot see (the door posts). Rays pass through those, so only
+  the body takes a bump back.
 * **the trodden way**: every cell the body's centre has crossed, this trial or an earlier one
   (ReflexConfig.map_trodden_way). The body fitted there, so only an infrared echo in the cell itself
   blocks it, not a margin or a bump nearby: a bump is placed at the front of the body, not where the
@@ -184,9 +185,10 @@ class TrialMap:
             self.seen_free.add(cell)
             self._changed = True
 
-    def bump(self, xy: tuple[float, float], heading_deg: float) -> None:
-        """A step toward ``heading_deg`` collided with the body's centre at ``xy``: something is at its front."""
-        h = math.radians(heading_deg)
+    def bump(self, xy: tuple[float, float], bearing_deg: float) -> None:
+        """A collision with the body's centre at ``xy``: something touches the body along ``bearing_deg``
+        (absolute: where the bumpers felt it, or the step's heading)."""
+        h = math.radians(bearing_deg)
         reach = self.radius_m + self.cell_m / 2.0
         cell = self.cell(xy[0] + reach * math.cos(h), xy[1] + reach * math.sin(h))
         self._changed |= cell not in self.bumps

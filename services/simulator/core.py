@@ -77,6 +77,8 @@ class StepOutcome:
     #: the obstacles the body touched when a contact stopped the translation (World.obstacles() names,
     #: "posts[0]"); empty without a collision. Ground truth: what the bumpers hit, which no reading names.
     hit: tuple[str, ...] = ()
+    #: the pressed bumpers' mean direction (deg) from the heading when the contact stopped the translation
+    contact_deg: float | None = None
 
 
 #: A verdict callback for :meth:`Body.step`: given a sub-step reading, None to continue or retract_m to stop.
@@ -276,6 +278,7 @@ class Body:
         self._true_fwd = self._odom_fwd = self._true_back = self._odom_back = 0.0
         self._collision = self._stopped = False
         self._hit = ()
+        self._contact_deg = None
         self._clearance = math.inf
         t = math.radians(self.truth[2])
         self._u = np.array([math.cos(t), math.sin(t)])
@@ -318,6 +321,8 @@ class Body:
         self._turn_turret()
         self._sync_scene(trail=True)
         reading = self.scan(self._k)
+        if self._collision and self._contact_deg is None and reading.bumpers.any():
+            self._contact_deg = contact_direction(reading.bumpers, self._bumper_deg)
         detected = reading.ir_m[reading.ir_m < self._ir_max]
         self._clearance = min(self._clearance, float(reading.sonar_m.min()),
                               float(detected.min()) if len(detected) else math.inf)
@@ -348,7 +353,7 @@ class Body:
             stopped=self._stopped, retracted_m=float(self._odom_back), substeps=self._k,
             odom=(float(self.odom[0]), float(self.odom[1]), float(self.odom[2])),
             truth=(float(self.truth[0]), float(self.truth[1]), float(self.truth[2])),
-            path_m=float(self._true_fwd + self._true_back), hit=self._hit)
+            path_m=float(self._true_fwd + self._true_back), hit=self._hit, contact_deg=self._contact_deg)
 
     def step(self, heading_deg: float, distance_m: float = NOMAD.step_m,
              verdict: Verdict | None = None) -> tuple[StepOutcome, list[Reading], Reading]:
@@ -379,6 +384,12 @@ class Body:
 
     def close(self) -> None:
         self.scene.close()
+
+
+def contact_direction(pressed: np.ndarray, bumper_deg: np.ndarray) -> float:
+    """The mean direction (deg, from the heading) of the pressed bumpers: where on the body the contact is."""
+    a = np.radians(np.asarray(bumper_deg, dtype=float)[np.asarray(pressed, dtype=bool)])
+    return float(wrap_deg(math.degrees(math.atan2(np.sin(a).sum(), np.cos(a).sum()))))
 
 
 def trial_seed(base_seed: int, trial: int) -> int:

@@ -38,4 +38,5 @@ def scan_message(reading: Reading, header: Header, phase: str) -> Scan:
 def report_message(outcome: StepOutcome, header: Header) -> StepReport:
     return StepReport(header=header, travelled_m=outcome.travelled_m, commanded_m=outcome.commanded_m,
                       clearance_m=outcome.clearance_m, collision=outcome.collision, stopped=outcome.stopped,
-                      retracted_m=outcome.retracted_m, substeps=outcome.substeps, odom=pose_message(outcome.odom))
+                      retracted_m=outcome.retracted_m, substeps=outcome.substeps, odom=pose_message(outcome.odom),
+                      contact_deg=outcome.contact_deg)
