@@ -36,7 +36,7 @@ def main() -> None:
         obstacles = dict(world.obstacles())
         for seed in range(args.seeds):
 
-            def on_step(trial: int, decision, step, name=name, seed=seed) -> None:
+            def on_step(trial: int, decision, step, name=name, seed=seed, obstacles=obstacles) -> None:
                 if not step.report.collision:
                     return
                 pose = step.truth.pose

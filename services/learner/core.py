@@ -308,8 +308,8 @@ class Learner:
             trial.bumps.append((*obs.odom, self.config.reflex.bump_memory_steps))
         if feedback.collision and trial.map is not None:
             # [ours] the bump goes where the bumpers felt it (ReflexConfig.map_bump_at_contact), else ahead
-            at_contact = feedback.contact_deg is not None and self.config.reflex.map_bump_at_contact
-            trial.map.bump(obs.odom[:2], obs.odom[2] + (feedback.contact_deg if at_contact else 0.0))
+            felt = feedback.contact_deg if self.config.reflex.map_bump_at_contact else None
+            trial.map.bump(obs.odom[:2], obs.odom[2] + (felt if felt is not None else 0.0))
         trial.follow = self._follow(x, obs) if act and not feedback.goal_reached else None
 
     def _takeover(self) -> DecisionReason | None:

@@ -278,7 +278,7 @@ class Body:
         self._true_fwd = self._odom_fwd = self._true_back = self._odom_back = 0.0
         self._collision = self._stopped = False
         self._hit = ()
-        self._contact_deg = None
+        self._contact_deg: float | None = None
         self._clearance = math.inf
         t = math.radians(self.truth[2])
         self._u = np.array([math.cos(t), math.sin(t)])
