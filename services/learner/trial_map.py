@@ -23,9 +23,9 @@ map is kept from trial to trial: ReflexConfig.map_across_trials, :meth:`TrialMap
   the body takes a bump back.
 * **the trodden way**: every cell the body's centre has crossed, this trial or an earlier one
   (ReflexConfig.map_trodden_way). The body fitted there, so only an infrared echo in the cell itself
-  blocks it, not a margin or a bump nearby: a bump is placed at the front of the body, not where the
-  contact was, and one by a door post otherwise shuts a door the robot drove through in every trial
-  before (docs/notes/2026-12-25-trodden-way.md).
+  blocks it, not a margin or a bump nearby: a bump's place is as good as dead reckoning and the bumpers'
+  18 deg, and one by a door post otherwise shuts a door the robot drove through in every trial before
+  (docs/notes/2026-12-25-trodden-way.md, when bumps were put straight ahead of the body).
 * A map that walls the robot in is forgotten (:func:`descend`): the robot got there, so dead reckoning
   drifted between the walls it holds.
 * At a new trial every echo is weakened to one hit (:meth:`TrialMap.weaken`), so the first ray through
