@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from services.robot import wrap_deg
 from teseo.experiment.suite_runner import configs_from_settings, resolve_worlds, run_learner_seed
 
 
@@ -45,7 +46,7 @@ def main() -> None:
                         continue
                     cx, cy = obstacles[hit].center
                     bearing = math.degrees(math.atan2(cy - pose.y, cx - pose.x))
-                    true = (bearing - pose.theta_deg + 180.0) % 360.0 - 180.0
+                    true = wrap_deg(bearing - pose.theta_deg)
                     angles.append(true)
                     said = step.report.contact_deg
                     print(f"{name} seed {seed} trial {trial} {hit}: the post at {true:6.1f} deg, the bumpers say "
